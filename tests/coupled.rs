@@ -94,8 +94,9 @@ fn resumed_run_is_bitwise_identical_to_an_uninterrupted_one() {
 /// Below the cessation threshold no grain moves and the fluid above the bed is the
 /// clear-water law of the wall the closure implies, u/u* = f_u((z − z_d) u*/ν), with z_d the
 /// height of the effective wall (the bed's displacement height, fitted once). Subaqueous
-/// (s = 2.65, Ga = 20) at Θ = 0.003, a twentieth of the seed's threshold Θ_t ≈ 0.054 from
-/// (Utgeneral) (at a fifth of it, single exposed surface grains still roll), in a column
+/// (s = 2.65, Ga = 20) at Θ = 0.003, far below the seed's threshold (Θ_t = 0.114 from
+/// (Utgeneral) with (16, 1.6); these simulations still transport at Θ = 0.08, and at
+/// Θ ≈ 0.01 single exposed surface grains still roll), in a column
 /// 60 d high so that the profile spans viscous sublayer, buffer layer and log layer
 /// (X = z u*/ν up to ≈ 60).
 #[test]
