@@ -8,10 +8,12 @@
 //!   transport dies out in a finite domain: at Θ = 0.01 in L = 120 d, ~2 grains in flight,
 //!   it stopped during the spin-up; physics.md §7.4).
 //! * `subaqueous`: subaqueous bedload, `scenes/subaqueous_bedload.ron` (s = 2.65, Ga = 20;
-//!   L = 100 d, 10 layers), Θ = 0.08, 0.12, 0.2.
+//!   L = 100 d, 10 layers), Θ = 0.08, 0.12, 0.2, with a spin-up of 200 and an averaging
+//!   window of 600 √(d/g̃) (the scene's 50 + 150 leave the flow still adjusting: at
+//!   Θ = 0.12 Q⁺ came out 30 % high and τ_f + τ_g = τ missed by 6 %).
 //!
 //! Run: `cargo run --release --example validate_q -- [aeolian|subaqueous|all] [OUT_DIR]`
-//! (about 15 minutes for `aeolian`, 3 for `subaqueous` on one core). Writes
+//! (about 40 minutes for `aeolian`, 7 for `subaqueous` on one core). Writes
 //! `OUT_DIR/q_<case>.csv` (units in the header) and `OUT_DIR/q_<case>.png`.
 
 use std::fmt::Write as _;
@@ -43,7 +45,12 @@ fn cases(which: &str) -> Vec<Case> {
         },
         Case {
             name: "subaqueous",
-            scene: Scene::parse(&sub).expect("valid scene"),
+            scene: {
+                let mut s = Scene::parse(&sub).expect("valid scene");
+                s.time.spin_up = 200.0;
+                s.time.duration = 600.0;
+                s
+            },
             thetas: &[0.08, 0.12, 0.2],
         },
     ];
@@ -116,7 +123,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 r.time - r.t_average,
                 r.wall
             );
-            sim_pts.push((theta, qp));
+            sim_pts.push((theta, qp, qe));
         }
         std::fs::write(out.join(format!("q_{}.csv", case.name)), &csv)?;
         // the laws on a fine grid over the same range
@@ -145,19 +152,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .filter(|(_, q)| q.is_finite() && *q > 0.0)
                 .collect()
         };
-        let fig = Figure {
+        let mut fig = Figure {
             title: format!(
                 "{}: Q+ versus Theta (s = {}, Ga = {})",
                 case.name, res.control.s, res.control.ga
             ),
             x_label: "Theta [1]".into(),
             y_label: "Q+ = Q/(rho_p nu) [1]".into(),
-            log_x: true,
+            // linear in Θ: Q⁺ grows like Θ − Θt, and a narrow Θ range gets tick labels
+            log_x: false,
             log_y: true,
             series: vec![
                 Series {
-                    label: "saltus".into(),
-                    points: sim_pts,
+                    label: "saltus (bars: batch-means error)".into(),
+                    points: sim_pts.iter().map(|p| (p.0, p.1)).collect(),
                     dashed: false,
                     markers: true,
                     color: Some(0),
@@ -179,6 +187,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ],
             bands: Vec::new(),
         };
+        fig.series.extend(
+            sim_pts
+                .iter()
+                .filter(|p| p.1 > p.2)
+                .map(|&(t, q, e)| Series {
+                    label: String::new(),
+                    points: vec![(t, q - e), (t, q + e)],
+                    dashed: false,
+                    markers: false,
+                    color: Some(0),
+                }),
+        );
         fig.save_png(&out.join(format!("q_{}.png", case.name)), (800, 560))?;
         println!(
             "wrote {}",

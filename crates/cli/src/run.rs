@@ -281,6 +281,9 @@ pub fn run(args: &RunArgs) -> Result<()> {
             plus.mass_flux(q.q),
             plus.mass_flux(last.q.1)
         );
+        if let Some(line) = error_history(&report.records) {
+            crate::outln!("{line}");
+        }
         crate::outln!(
             "  tau_g(0) = {:.4e} rho_p g~ d (tau = {:.4e}), M0 = {:.4e} rho_p d, hop height {:.3} d -> {}",
             q.tau_g0,
@@ -319,4 +322,53 @@ pub fn run(args: &RunArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// How the relative error of Q fell with run time: the records nearest to a quarter, half
+/// and all of the averaging window (None before there are errors to show).
+fn error_history(records: &[saltus_coupling::ErrorRecord]) -> Option<String> {
+    let with_err: Vec<_> = records
+        .iter()
+        .filter(|r| r.q.0 != 0.0 && r.q.1.is_finite() && r.samples > 1)
+        .collect();
+    let total = with_err.last()?.averaged;
+    let mut parts = Vec::new();
+    let mut rel = Vec::new();
+    let mut last_index = usize::MAX;
+    for frac in [0.25, 0.5, 1.0] {
+        let k = with_err
+            .iter()
+            .enumerate()
+            .min_by(|a, b| {
+                let da = (a.1.averaged - frac * total).abs();
+                let db = (b.1.averaged - frac * total).abs();
+                da.total_cmp(&db)
+            })
+            .map(|(k, _)| k)?;
+        if k == last_index {
+            continue;
+        }
+        last_index = k;
+        let r = with_err[k];
+        rel.push(r.q.1 / r.q.0.abs());
+        parts.push(format!(
+            "{:.1} % after {:.0} sqrt(d/g~) ({:.0} s wall)",
+            100.0 * r.q.1 / r.q.0.abs(),
+            r.averaged,
+            r.wall
+        ));
+    }
+    // With independent batches the error falls as 1/sqrt(t), by 0.71 from half the window
+    // to all of it; if it did not fall, the correlation time is comparable to the window.
+    let warn = match rel.as_slice() {
+        [.., half, full] if full > &(0.9 * half) => {
+            "\n  warning: the error of Q did not fall over the second half of the window: \
+             correlations as long as the window, treat the error as a lower bound and run longer"
+        }
+        _ => "",
+    };
+    Some(format!(
+        "  error of Q against averaging time: {} (error_vs_time.csv){warn}",
+        parts.join(", ")
+    ))
 }

@@ -75,6 +75,11 @@ fn run_writes_every_output_with_units() {
         stdout.contains("Q = ") && stdout.contains("momentum balance"),
         "{stdout}"
     );
+    // the summary says how the error of Q fell with run time
+    assert!(
+        stdout.contains("error of Q against averaging time:") && stdout.contains("% after"),
+        "{stdout}"
+    );
     for f in [
         "scene.ron",
         "summary.json",
