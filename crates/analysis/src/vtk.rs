@@ -140,3 +140,19 @@ pub fn write_pvd(path: &Path, entries: &[(f64, String)]) -> Result<(), AnalysisE
     t.push_str("</Collection>\n</VTKFile>\n");
     std::fs::write(path, t).map_err(|e| io(path, e))
 }
+
+/// Reads the (time, file) entries of a `.pvd` collection written by [`write_pvd`] (so that a
+/// resumed run extends its series instead of starting a new one).
+pub fn read_pvd(path: &Path) -> Result<Vec<(f64, String)>, AnalysisError> {
+    let text = std::fs::read_to_string(path).map_err(|e| io(path, e))?;
+    let attr = |line: &str, name: &str| -> Option<String> {
+        let start = line.find(&format!("{name}=\""))? + name.len() + 2;
+        let len = line[start..].find('"')?;
+        Some(line[start..start + len].to_string())
+    };
+    Ok(text
+        .lines()
+        .filter(|l| l.trim_start().starts_with("<DataSet"))
+        .filter_map(|l| Some((attr(l, "timestep")?.parse().ok()?, attr(l, "file")?)))
+        .collect())
+}

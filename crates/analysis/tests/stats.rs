@@ -3,7 +3,7 @@
 use saltus_analysis::stats::{
     GrainSample, ProfileAccumulator, batch_means, batch_means_converged, regime,
 };
-use saltus_analysis::vtk::{Snapshot, write_pvd, write_vtp};
+use saltus_analysis::vtk::{Snapshot, read_pvd, write_pvd, write_vtp};
 
 /// A synthetic steady state: a packed bed (z < 10, ρ = 0.5, at rest, non-contact
 /// acceleration −1 balanced by contacts) under a dilute layer (10 ≤ z < 20, ρ = 0.01) with
@@ -174,11 +174,14 @@ fn vtk_files_are_well_formed() {
         }
         _ => panic!("PolyData expected"),
     }
-    write_pvd(&dir.join("s.pvd"), &[(0.0, "a.vtp".into())]).unwrap();
+    let entries = vec![(0.0, "a.vtp".to_string()), (1.25, "snapshots/b.vtp".into())];
+    write_pvd(&dir.join("s.pvd"), &entries).unwrap();
     assert!(
         std::fs::read_to_string(dir.join("s.pvd"))
             .unwrap()
             .contains("timestep=\"0\"")
     );
+    // a resumed run reads the series back to extend it
+    assert_eq!(read_pvd(&dir.join("s.pvd")).unwrap(), entries);
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -237,7 +237,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         last_log: Instant::now(),
         last_checkpoint: Instant::now(),
         checkpoint_every: scene.outputs.checkpoint_every,
-        snapshots: Vec::new(),
+        snapshots: resumed_snapshots(&dir, checkpoint.is_some(), &*sim),
         prov: prov.clone(),
         until: args.until.unwrap_or(f64::INFINITY),
         last_time: f64::NEG_INFINITY,
@@ -322,6 +322,28 @@ pub fn run(args: &RunArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// The snapshot series a resumed run continues: the entries of its `grains.pvd` taken up
+/// to the checkpoint (a snapshot due at the checkpoint's time is taken before the
+/// checkpoint is written; later ones are written again, under the same names).
+fn resumed_snapshots(
+    dir: &Path,
+    resumed: bool,
+    sim: &dyn saltus_coupling::Runnable,
+) -> Vec<(f64, String)> {
+    let pvd = dir.join("grains.pvd");
+    if !resumed || !pvd.exists() {
+        return Vec::new();
+    }
+    let t = sim.report().time;
+    match saltus_analysis::vtk::read_pvd(&pvd) {
+        Ok(entries) => entries.into_iter().filter(|(s, _)| *s <= t).collect(),
+        Err(e) => {
+            eprintln!("warning: {e}; the snapshot series restarts at the checkpoint");
+            Vec::new()
+        }
+    }
 }
 
 /// How the relative error of Q fell with run time: the records nearest to a quarter, half
