@@ -1,5 +1,7 @@
 //! Where the time of a coupled step goes: DEM with gravity only, DEM with fluid drag, and
 //! the full coupled advance (drag + exchange + fluid solve).
+//!
+//! `cargo run --release -p saltus-coupling --example cost_split`
 use std::time::Instant;
 
 use saltus_coupling::{Scene, Simulation};
@@ -9,10 +11,10 @@ use saltus_fluid_rans::MixingLengthDamped;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let scene = Scene::default_scene();
-    let contact = match scene.contact {
-        saltus_dem_core::ContactChoice::Linear(p) => p.model()?,
-        _ => unreachable!(),
+    let saltus_dem_core::ContactChoice::Linear(p) = scene.contact else {
+        return Err("the default scene uses the linear contact model".into());
     };
+    let contact = p.model()?;
     let mut sim = Simulation::new(
         scene,
         Spherical::default(),
@@ -27,7 +29,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let t = Instant::now();
     sim.dem.run(n, &Gravity::default())?;
     let g = t.elapsed().as_secs_f64();
-    let f = sim.fluid.as_ref().unwrap();
+    let f = sim.fluid.as_ref().ok_or("the default scene has a flow")?;
     let ext = saltus_coupling::forces::FluidForce {
         law: &f.law,
         fluid: f.fluid,
@@ -42,10 +44,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         g * 1e6 / n as f64,
         d * 1e6 / n as f64
     );
-    let mut short = sim.scene.clone();
-    short.time.spin_up = 0.0;
-    short.time.duration = 5000.0 * sim.dem.dt();
-    sim.clock.t_end = sim.dem.time() + short.time.duration;
+    sim.clock.t_end = sim.dem.time() + 5000.0 * sim.dem.dt();
     let steps0 = sim.dem.step_count();
     let t = Instant::now();
     let _ = sim.run(&mut ());

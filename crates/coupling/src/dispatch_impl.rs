@@ -4,7 +4,7 @@ use std::path::Path;
 
 use saltus_dem_core::{ContactChoice, ContactModel, Fnv, Grains};
 use saltus_drag_laws::{DragLaw, DragModel, Spherical};
-use saltus_fluid_rans::{ClosureModel, MixingLengthDamped, TurbulenceClosure};
+use saltus_fluid_rans::{ClosureModel, TurbulenceClosure};
 
 use crate::output::RunReport;
 use crate::sim::{Control, Simulation, StopReason};
@@ -35,30 +35,27 @@ pub fn dispatch<V: Visit>(scene: &Scene, v: V) -> Result<V::Out, CouplingError> 
             }
         };
     }
+    let closure = scene
+        .flow
+        .as_ref()
+        .map_or(ClosureModel::MixingLengthDamped(Default::default()), |f| {
+            f.closure
+        });
     macro_rules! with_closure {
         ($d:expr) => {
-            match scene.flow.as_ref().map(|f| f.closure) {
-                None | Some(ClosureModel::MixingLengthDamped(_)) => {
-                    let c = match scene.flow.as_ref().map(|f| f.closure) {
-                        Some(ClosureModel::MixingLengthDamped(c)) => c,
-                        _ => MixingLengthDamped::default(),
-                    };
-                    with_contact!($d, c)
-                }
-                Some(ClosureModel::Prandtl(p)) => with_contact!($d, p),
+            match closure {
+                ClosureModel::MixingLengthDamped(c) => with_contact!($d, c),
+                ClosureModel::Prandtl(p) => with_contact!($d, p),
             }
         };
     }
-    match resolved.drag {
-        None | Some(DragModel::Spherical(_)) => {
-            let d = match resolved.drag {
-                Some(DragModel::Spherical(s)) => s,
-                _ => Spherical::default(),
-            };
-            with_closure!(d)
-        }
-        Some(DragModel::StokesOnly(s)) => with_closure!(s),
-        Some(DragModel::RarefiedKnudsen(r)) => with_closure!(r),
+    match resolved
+        .drag
+        .unwrap_or(DragModel::Spherical(Spherical::default()))
+    {
+        DragModel::Spherical(d) => with_closure!(d),
+        DragModel::StokesOnly(d) => with_closure!(d),
+        DragModel::RarefiedKnudsen(d) => with_closure!(d),
     }
 }
 

@@ -441,26 +441,17 @@ fn plots(dir: &Path, r: &RunReport) -> Result<(), CouplingError> {
             ),
         ];
         if let Some(f) = &r.fluid {
-            let pts: Vec<(f64, f64)> =
-                f.z.iter()
-                    .zip(&f.u)
+            // (value, z − z_s) from 3 d below the bed surface up
+            let above = |z: &[f64], v: &[f64]| -> Vec<(f64, f64)> {
+                z.iter()
+                    .zip(v)
                     .filter(|(z, _)| **z - zs > -3.0)
-                    .map(|(z, u)| (*u, z - zs))
-                    .collect();
-            let tf: Vec<(f64, f64)> = f
-                .z_faces
-                .iter()
-                .zip(&f.tau_f)
-                .filter(|(z, _)| **z - zs > -3.0)
-                .map(|(z, t)| (*t, z - zs))
-                .collect();
-            let tg: Vec<(f64, f64)> = f
-                .z_faces
-                .iter()
-                .zip(&f.tau_g)
-                .filter(|(z, _)| **z - zs > -3.0)
-                .map(|(z, t)| (*t, z - zs))
-                .collect();
+                    .map(|(z, v)| (*v, z - zs))
+                    .collect()
+            };
+            let pts = above(&f.z, &f.u);
+            let tf = above(&f.z_faces, &f.tau_f);
+            let tg = above(&f.z_faces, &f.tau_g);
             panels.push(fig(
                 "fluid velocity",
                 "u_x [sqrt(g~ d)]",

@@ -53,21 +53,64 @@ pub struct FluidPart<D: DragLaw, T: TurbulenceClosure> {
     pub samples: u64,
 }
 
+fn add_into(sum: &mut [f64], x: &[f64]) {
+    for (a, b) in sum.iter_mut().zip(x) {
+        *a += b;
+    }
+}
+
 impl<D: DragLaw, T: TurbulenceClosure> FluidPart<D, T> {
-    /// Adds the state after a fluid update to the time averages.
-    fn accumulate(&mut self) {
-        let tf = self.column.fluid_stress();
-        for (a, b) in self.tau_f_sum.iter_mut().zip(&tf) {
-            *a += b;
-        }
-        for (a, b) in self.force_sum.iter_mut().zip(&self.buffers.force) {
-            *a += b;
-        }
-        for (a, b) in self.phi_sum.iter_mut().zip(&self.buffers.phi) {
-            *a += b;
-        }
-        for (a, b) in self.u_sum.iter_mut().zip(self.column.velocity()) {
-            *a += b;
+    /// Projects the grains' drag impulses `impulse` (accumulated over `interval`, with the
+    /// fluid at `u_old`) onto the cells and advances the column by `dt` with that implicit
+    /// exchange.
+    #[allow(clippy::too_many_arguments)]
+    fn exchange_step(
+        &mut self,
+        grains: &Grains,
+        impulse: &[DVec2],
+        u_old: &[f64],
+        interval: f64,
+        dt: f64,
+        tau: f64,
+        length: f64,
+    ) -> Result<(), CouplingError> {
+        project_exchange(
+            grains,
+            impulse,
+            &self.law,
+            self.fluid,
+            u_old,
+            self.column.grid(),
+            interval,
+            length,
+            &mut self.buffers,
+        );
+        let x = Exchange {
+            phi: &self.buffers.phi,
+            force: &self.buffers.force,
+            beta: &self.buffers.beta,
+        };
+        self.column.advance(dt, tau, Some(&x))?;
+        Ok(())
+    }
+
+    /// Adds the state after a fluid update over `interval` to the time averages; `u_old`
+    /// is the velocity before a two-way update (its momentum change goes into
+    /// `accel_sum`), `None` without feedback.
+    fn accumulate(&mut self, u_old: Option<&[f64]>, interval: f64) {
+        add_into(&mut self.tau_f_sum, &self.column.fluid_stress());
+        add_into(&mut self.force_sum, &self.buffers.force);
+        add_into(&mut self.phi_sum, &self.buffers.phi);
+        add_into(&mut self.u_sum, self.column.velocity());
+        if let Some(u_old) = u_old {
+            let rho_f = self.fluid.density;
+            let conservative = self.column.params().form == MomentumForm::Conservative;
+            let u = self.column.velocity();
+            for (c, uo) in u_old.iter().enumerate() {
+                let eps = (1.0 - self.buffers.phi[c]).max(MIN_FLUID_FRACTION);
+                let inertia = if conservative { rho_f * eps } else { rho_f };
+                self.accel_sum[c] += (inertia / interval + self.buffers.beta[c]) * (u[c] - uo);
+            }
         }
         self.samples += 1;
     }
@@ -434,28 +477,12 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
             return Ok(());
         }
         let big = 1e6 * self.dem.dt();
+        // resting grains: treat all as glued (drag of the current u, derivative as β)
+        let mut resting = grains.clone();
+        resting.inv_mass.iter_mut().for_each(|m| *m = 0.0);
         for _ in 0..200 {
             let u = f.column.velocity().to_vec();
-            // resting grains: treat all as glued (drag of the current u, derivative as β)
-            let mut tmp = grains.clone();
-            tmp.inv_mass.iter_mut().for_each(|m| *m = 0.0);
-            project_exchange(
-                &tmp,
-                &zero,
-                &f.law,
-                f.fluid,
-                &u,
-                f.column.grid(),
-                1.0,
-                length,
-                &mut f.buffers,
-            );
-            let x = Exchange {
-                phi: &f.buffers.phi,
-                force: &f.buffers.force,
-                beta: &f.buffers.beta,
-            };
-            f.column.advance(big, tau, Some(&x))?;
+            f.exchange_step(&resting, &zero, &u, 1.0, big, tau, length)?;
             let du = f
                 .column
                 .velocity()
@@ -535,39 +562,16 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
                         f.steps_since_update = 0;
                         let interval = f.every as f64 * self.dem.dt();
                         let acc = self.dem.take_external_accumulator();
-                        if f.coupling == Coupling::TwoWay {
+                        let u_old = if f.coupling == Coupling::TwoWay {
                             let u = f.column.velocity().to_vec();
-                            project_exchange(
-                                self.dem.grains(),
-                                &acc,
-                                &f.law,
-                                f.fluid,
-                                &u,
-                                f.column.grid(),
-                                interval,
-                                length,
-                                &mut f.buffers,
-                            );
-                            let x = Exchange {
-                                phi: &f.buffers.phi,
-                                force: &f.buffers.force,
-                                beta: &f.buffers.beta,
-                            };
-                            f.column.advance(interval, tau, Some(&x))?;
-                            if averaging {
-                                let rho_f = f.fluid.density;
-                                let conservative =
-                                    f.column.params().form == MomentumForm::Conservative;
-                                for (c, uo) in u.iter().enumerate() {
-                                    let du = f.column.velocity()[c] - uo;
-                                    let eps = (1.0 - f.buffers.phi[c]).max(MIN_FLUID_FRACTION);
-                                    let inertia = if conservative { rho_f * eps } else { rho_f };
-                                    f.accel_sum[c] += (inertia / interval + f.buffers.beta[c]) * du;
-                                }
-                            }
-                        }
+                            let g = self.dem.grains();
+                            f.exchange_step(g, &acc, &u, interval, interval, tau, length)?;
+                            Some(u)
+                        } else {
+                            None
+                        };
                         if averaging {
-                            f.accumulate();
+                            f.accumulate(u_old.as_deref(), interval);
                         }
                     }
                 }
@@ -598,21 +602,18 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
         self.stats.profile.add_sample(samples);
         // instantaneous scalars about the current bed-surface estimate
         let zs = self.stats.bed_surface;
-        let (mut q, mut tg, mut m0) = (0.0, 0.0, 0.0);
+        let (mut tg, mut m0) = (0.0, 0.0);
         for i in 0..g.len() {
-            if g.is_glued(i) {
+            if g.is_glued(i) || g.pos[i].y < zs {
                 continue;
             }
-            q += g.mass[i] * g.vel[i].x;
-            if g.pos[i].y >= zs {
-                m0 += g.mass[i];
-                if has_fluid {
-                    tg += g.mass[i] * g.external_dv_last[i].x / dt;
-                }
+            m0 += g.mass[i];
+            if has_fluid {
+                tg += g.mass[i] * g.external_dv_last[i].x / dt;
             }
         }
         self.stats.t.push(self.dem.time());
-        self.stats.q.push(q / area);
+        self.stats.q.push(self.q_now());
         self.stats.tau_g0.push(tg / area);
         self.stats.m0.push(m0 / area);
         let view = SampleView {
@@ -760,8 +761,8 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
                 return Ok(StopReason::Duration);
             }
             if let (Some(tgt), true) = (target, self.stats.q.len() >= 50) {
-                let r = self.record();
-                if r.q.1.is_finite() && r.q.0 != 0.0 && (r.q.1 / r.q.0).abs() < tgt {
+                let q = batch_means_converged(&self.stats.q);
+                if q.is_some_and(|(m, e)| e.is_finite() && m != 0.0 && (e / m).abs() < tgt) {
                     self.clock.phase = Phase::Done;
                     return Ok(StopReason::TargetError);
                 }
