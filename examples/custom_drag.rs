@@ -41,10 +41,14 @@ pub struct Outcome {
     pub q: f64,
     /// Statistics samples taken.
     pub samples: usize,
+    /// The fluid of the scene (internal units).
+    pub fluid: Fluid,
+    /// Hash of the final state (grains, fluid, statistics).
+    pub state_hash: u64,
 }
 
-/// Runs the example (a few seconds).
-pub fn run() -> Result<Outcome, Box<dyn std::error::Error>> {
+/// The default scene in a small domain (a few seconds of running).
+pub fn small_scene() -> Scene {
     let mut scene = Scene::default_scene();
     scene.name = "default scene with Schiller-Naumann drag (small domain)".into();
     scene.domain.length = 30.0;
@@ -52,6 +56,12 @@ pub fn run() -> Result<Outcome, Box<dyn std::error::Error>> {
     scene.domain.bed_layers = 4.0;
     scene.time.spin_up = 2.0;
     scene.time.duration = 3.0;
+    scene
+}
+
+/// Runs the example (a few seconds).
+pub fn run() -> Result<Outcome, Box<dyn std::error::Error>> {
+    let scene = small_scene();
     let res = scene.resolve()?;
     let fluid = Fluid {
         density: res.rho_f(),
@@ -70,6 +80,8 @@ pub fn run() -> Result<Outcome, Box<dyn std::error::Error>> {
         settling,
         q: r.last.q.0,
         samples: r.series[0].len(),
+        fluid,
+        state_hash: sim.state_hash(),
     })
 }
 

@@ -65,7 +65,10 @@ fn resumed_run_is_bitwise_identical_to_an_uninterrupted_one() {
     assert!(ra.series[0].len() > 10);
     // the exchange conserves momentum (the raw balance is not meaningful in a 3-unit run)
     let (res, z) = ra.residual.unwrap();
-    assert!(res < 1e-3, "momentum residual {res} at z = {z}");
+    // what remains is the Newton linearisation of the turbulent stress in the implicit
+    // step, second order in the velocity change per update (measured 4.8e-6 here)
+    eprintln!("momentum residual {res:.2e} at z = {z:.2}");
+    assert!(res < 1e-4, "momentum residual {res} at z = {z}");
     // resume on a different thread count
     let mut b = resume(scene.clone(), &bytes, Some(1)).unwrap();
     assert!(b.report().time < ra.time - 1.0);
@@ -213,7 +216,9 @@ fn stiff_and_extreme_cases_stay_stable_short() {
             "{file}: momentum residual {res:.2e} at z = {z:.2}, raw balance {:?}",
             r.balance
         );
-        assert!(res < 1e-3, "{file}: residual {res} at z = {z}");
+        // measured 2.5e-14 (stiff) and 5.3e-12 (extreme): the exchange is exact to rounding,
+        // and these slowly varying flows leave the stress linearisation nothing to miss
+        assert!(res < 1e-9, "{file}: residual {res} at z = {z}");
         let f = r.fluid.unwrap();
         let umin = f.u_final.iter().copied().fold(f64::INFINITY, f64::min);
         let utop = *f.u_final.last().unwrap();
@@ -275,6 +280,9 @@ fn long_stiff_and_extreme_cases() {
             r.time, r.wall, r.last.q.0, r.last.q.1, r.max_overlap, r.balance
         );
         assert_eq!(stop, StopReason::Duration, "{file}");
+        assert!(r.max_overlap < 0.05, "{file}: overlap {}", r.max_overlap);
+        let (res, _) = r.residual.unwrap();
+        assert!(res < 1e-9, "{file}: residual {res}");
     }
 }
 
@@ -299,7 +307,7 @@ fn long_default_scene_momentum_balance() {
         "Q = {:.4e} +- {:.1e} (profiles {:.4e}), balance {bal:.2e} at z = {z:.2}, residual {res:.2e}, wall {:.0} s",
         r.last.q.0, r.last.q.1, q.q, r.wall
     );
-    assert!(res < 1e-3, "residual {res}");
+    assert!(res < 1e-4, "residual {res} (measured 5.4e-6)");
     assert!(
         bal < 0.02,
         "max |tau_f + tau_g - tau|/tau = {bal} at z = {z}"

@@ -5,8 +5,10 @@ mod custom_drag;
 #[path = "../examples/observer.rs"]
 mod observer;
 
+use std::path::Path;
+
 use saltus::coupling::StopReason;
-use saltus::drag::{DragLaw, Fluid, Grain, Spherical};
+use saltus::drag::{DragLaw, Grain, Spherical};
 
 #[test]
 fn custom_drag_law_runs_in_a_coupled_simulation() {
@@ -18,16 +20,20 @@ fn custom_drag_law_runs_in_a_coupled_simulation() {
         "grains are transported: Q = {}",
         o.q
     );
-    // the law was really used: its settling velocity differs from the default law's
-    let res = saltus::coupling::Scene::default_scene().resolve().unwrap();
-    let fluid = Fluid {
-        density: res.rho_f(),
-        viscosity: res.nu(),
-    };
-    let grain = Grain {
-        diameter: 1.0,
-        density: 1.0,
-    };
+    // the law was really used: the same scene with the scene's own drag law ends elsewhere
+    let mut default_law =
+        saltus::coupling::build(custom_drag::small_scene(), Path::new("."), None, |_, _| {})
+            .unwrap();
+    assert_eq!(default_law.run(&mut ()), StopReason::Duration);
+    assert_ne!(default_law.state_hash(), o.state_hash);
+    // and its settling velocity differs from the default law's
+    let (fluid, grain) = (
+        o.fluid,
+        Grain {
+            diameter: 1.0,
+            density: 1.0,
+        },
+    );
     let v_default = Spherical::default().settling_velocity(fluid, grain, 1.0);
     assert!(
         (o.settling / v_default - 1.0).abs() > 0.05,

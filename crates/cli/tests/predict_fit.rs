@@ -1,21 +1,10 @@
 //! `saltus predict` and `saltus fit` end to end.
 
-use std::process::Command;
+mod common;
 
+use common::saltus;
 use saltus_analysis::laws;
 use saltus_units::Planet;
-
-fn saltus(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_saltus"))
-        .args(args)
-        .output()
-        .expect("run saltus");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 /// Every leaf number in the JSON is an object {value, unit}.
 fn check_units(v: &serde_json::Value, path: &str) {

@@ -1,22 +1,12 @@
 //! `saltus scene` and `saltus run` end to end: outputs, units in headers, --until/--resume,
 //! and an unstable run that stops with a report and keeps its outputs.
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
+use common::saltus;
 use saltus_coupling::{BedSource, DEFAULT_SCENE, Scene};
-
-fn saltus(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_saltus"))
-        .args(args)
-        .output()
-        .expect("run saltus");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 /// `saltus run SCENE --out OUT [extra...]`.
 fn run_scene(scene: &Path, out: &Path, extra: &[&str]) -> (i32, String, String) {
@@ -181,6 +171,13 @@ fn until_then_resume_equals_the_uninterrupted_run() {
     assert_eq!(
         std::fs::read_to_string(full.join("profiles.csv")).unwrap(),
         std::fs::read_to_string(part.join("profiles.csv")).unwrap()
+    );
+    // the VTK series spans the whole run, not only the resumed part
+    let pvd = std::fs::read_to_string(full.join("grains.pvd")).unwrap();
+    assert!(pvd.matches("<DataSet").count() >= 4, "{pvd}");
+    assert_eq!(
+        pvd,
+        std::fs::read_to_string(part.join("grains.pvd")).unwrap()
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

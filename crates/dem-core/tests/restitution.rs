@@ -86,6 +86,37 @@ fn measure_glued<M: ContactModel>(model: M, d: f64, dg: f64, v: f64, n: f64) -> 
 
 const SPEEDS: [f64; 4] = [0.01, 0.1, 1.0, 10.0];
 
+/// Checks e within 1 % over [`SPEEDS`] for equal and unequal pairs, a grain on the bottom
+/// wall (diameter `wall_d`) and, with `glued`, a grain on a glued grain.
+fn assert_restitution<M: ContactModel + Copy>(
+    label: &str,
+    model: M,
+    e: f64,
+    n: f64,
+    wall_d: f64,
+    glued: bool,
+) {
+    let check = |what: &str, m: f64, v: f64| {
+        assert!(
+            (m / e - 1.0).abs() < 0.01,
+            "{label} {what}, e = {e}, v = {v}: measured {m}"
+        );
+    };
+    for v in SPEEDS {
+        for (d1, d2) in [(1.0, 1.0), (0.8, 1.2)] {
+            check(
+                &format!("pair {d1}/{d2}"),
+                measure_pair(model, d1, d2, v, n),
+                v,
+            );
+        }
+        check("wall", measure_wall(model, wall_d, v, n), v);
+        if glued {
+            check("glued", measure_glued(model, 0.9, 1.2, v, n), v);
+        }
+    }
+}
+
 #[test]
 fn linear_restitution_is_exact() {
     for (e, n) in [(0.9, 50.0), (0.5, 200.0), (0.1, 1000.0)] {
@@ -104,25 +135,7 @@ fn linear_restitution_is_exact() {
             }
             .model()
             .unwrap();
-            for v in SPEEDS {
-                for (d1, d2) in [(1.0, 1.0), (0.8, 1.2)] {
-                    let m = measure_pair(model, d1, d2, v, n);
-                    assert!(
-                        (m / e - 1.0).abs() < 0.01,
-                        "pair {d1}/{d2}, e = {e}, v = {v}: measured {m}"
-                    );
-                }
-                let m = measure_wall(model, 1.1, v, n);
-                assert!(
-                    (m / e - 1.0).abs() < 0.01,
-                    "wall, e = {e}, v = {v}: measured {m}"
-                );
-                let m = measure_glued(model, 0.9, 1.2, v, n);
-                assert!(
-                    (m / e - 1.0).abs() < 0.01,
-                    "glued, e = {e}, v = {v}: measured {m}"
-                );
-            }
+            assert_restitution(&format!("linear {tang:?}"), model, e, n, 1.1, true);
         }
     }
 }
@@ -138,20 +151,7 @@ fn hertz_restitution_is_exact() {
         }
         .model()
         .unwrap();
-        for v in SPEEDS {
-            for (d1, d2) in [(1.0, 1.0), (0.8, 1.2)] {
-                let m = measure_pair(model, d1, d2, v, n);
-                assert!(
-                    (m / e - 1.0).abs() < 0.01,
-                    "Hertz pair {d1}/{d2}, e = {e}, v = {v}: measured {m}"
-                );
-            }
-            let m = measure_wall(model, 1.0, v, n);
-            assert!(
-                (m / e - 1.0).abs() < 0.01,
-                "Hertz wall, e = {e}, v = {v}: measured {m}"
-            );
-        }
+        assert_restitution("Hertz", model, e, n, 1.0, true);
     }
 }
 
