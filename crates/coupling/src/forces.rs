@@ -108,14 +108,14 @@ pub fn project_exchange<D: DragLaw>(
     let faces = grid.faces();
     let widths = grid.widths();
     let area = length * SLAB_DEPTH;
-    let idx: Vec<usize> = (0..grains.len()).collect();
-    let partial: Vec<[Vec<f64>; 3]> = idx
-        .par_chunks(PROJECT_CHUNK)
+    let ng = grains.len();
+    let partial: Vec<[Vec<f64>; 3]> = (0..ng.div_ceil(PROJECT_CHUNK))
+        .into_par_iter()
         .map(|chunk| {
             let mut phi = vec![0.0; n];
             let mut force = vec![0.0; n];
             let mut beta = vec![0.0; n];
-            for &i in chunk {
+            for i in chunk * PROJECT_CHUNK..((chunk + 1) * PROJECT_CHUNK).min(ng) {
                 let r = grains.radius[i];
                 let z = grains.pos[i].y;
                 let m = grains.mass[i];
