@@ -189,14 +189,17 @@ fn below_threshold_the_fluid_is_the_clear_water_law_of_the_wall() {
     assert!(bal < 0.01, "momentum balance {bal}");
 }
 
-/// The seed's stiff subaqueous case (s = 2.65, Ga = 0.1: τ_p ≈ 0.002 √(d/g̃), below the DEM
-/// step of an explicit drag scheme) and its extreme case (s = 10⁷, Ga = 0.2: u* = 100 √(g̃d))
-/// run without instability; the long versions (hundreds of √(d/g̃)) are the scenes in
-/// `scenes/`, run by `cargo test --release -- --ignored long_` (see README).
+/// The seed's most viscous subaqueous case (s = 2.65, Ga = 0.1: dt/τ_p ≈ 0.09), a stiff
+/// creeping-bedload case (Ga = 0.004: dt/τ_p = 1.5–3.4 for every grain, the drag integrator's
+/// adaptive path) and the seed's extreme case (s = 10⁷, Ga = 0.2: u* = 100 √(g̃d)) run without
+/// instability, and the momentum the grains receive is exactly what the fluid loses; the long
+/// versions (hundreds of √(d/g̃)) are the scenes in `scenes/`, run by
+/// `cargo test --release -- --ignored long_` (see README).
 #[test]
 fn stiff_and_extreme_cases_stay_stable_short() {
     for (file, duration) in [
         ("stiff_viscous_bedload.ron", 10.0),
+        ("stiff_creeping_bedload.ron", 4.0),
         ("extreme_pluto.ron", 2.0),
     ] {
         let mut s = scene_file(file);
@@ -269,7 +272,11 @@ fn an_unstable_run_stops_with_a_report() {
 #[test]
 #[ignore = "long run (minutes); cargo test --release -- --ignored long_"]
 fn long_stiff_and_extreme_cases() {
-    for file in ["stiff_viscous_bedload.ron", "extreme_pluto.ron"] {
+    for file in [
+        "stiff_viscous_bedload.ron",
+        "stiff_creeping_bedload.ron",
+        "extreme_pluto.ron",
+    ] {
         let s = scene_file(file);
         let t = s.time.spin_up + s.time.duration;
         let mut sim = build(s, Path::new("."), None, |_, _| {}).unwrap();

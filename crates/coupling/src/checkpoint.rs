@@ -11,7 +11,7 @@ use saltus_fluid_rans::TurbulenceClosure;
 use crate::sim::{Clock, ErrorRecord, Phase, Simulation};
 use crate::{CouplingError, Scene};
 
-const MAGIC: &[u8; 8] = b"SALTCKP\x01";
+const MAGIC: &[u8; 8] = b"SALTCKP\x02";
 
 /// Serialises the state of `sim`.
 pub fn write<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure>(
@@ -191,6 +191,7 @@ pub fn restore<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure>(
                 return Err(bad());
             }
             f.column.set_velocity(&s.u)?;
+            f.refresh_table();
             f.steps_since_update = s.steps_since_update;
             let [a, b, c, d, e] = s.sums;
             f.tau_f_sum = a;

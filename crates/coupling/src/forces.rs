@@ -1,7 +1,7 @@
 //! Fluid forces on grains and the grain → fluid momentum exchange.
 
-use saltus_dem_core::{DVec2, ExternalForce, GrainRef, Grains};
-use saltus_drag_laws::{DragLaw, Fluid, Grain};
+use saltus_dem_core::{DVec2, ExternalForce, Flow, GrainRef, Grains};
+use saltus_drag_laws::{DragLaw, Fluid, Grain, GrainConstants, drag_step_in_profile};
 use saltus_fluid_rans::Grid;
 
 /// Out-of-plane depth W of the quasi-2D slab used for concentrations and stresses: one
@@ -9,22 +9,102 @@ use saltus_fluid_rans::Grid;
 /// steady momentum balance τ_f + τ_g = τ closes between them.
 pub const SLAB_DEPTH: f64 = 1.0;
 
-/// Gravity with buoyancy plus drag from the fluid velocity interpolated at the grain,
-/// applied with the drag law's unconditionally stable velocity update. Grain density 1,
-/// body acceleration (0, −1) (internal units: g̃ = 1).
+/// The fluid velocity at the grains, tabulated once per fluid update: piecewise linear
+/// between the cell centres (u = 0 at the wall, constant above the last centre), with each
+/// interval's slope precomputed and a uniform bucket index to find the interval without a
+/// search or a division. It reproduces [`Grid::interpolate`] to round-off.
+#[derive(Debug, Clone, Default)]
+pub struct VelocityTable {
+    /// Interval start heights: 0, then the cell centres.
+    z: Vec<f64>,
+    /// Velocity at the interval starts.
+    u: Vec<f64>,
+    /// Slope of each interval.
+    slope: Vec<f64>,
+    /// First interval of each bucket.
+    bucket: Vec<u32>,
+    inv_bucket: f64,
+    top: f64,
+    u_top: f64,
+}
+
+/// At most this many buckets (the bucket width is the smallest cell unless the column is
+/// taller than this many of them).
+const MAX_BUCKETS: usize = 1 << 14;
+
+impl VelocityTable {
+    /// Builds the table for velocity `u` at the centres of `grid`.
+    pub fn new(grid: &Grid, u: &[f64]) -> Self {
+        let mut t = Self::default();
+        t.update(grid, u);
+        t
+    }
+
+    /// Rebuilds the table in place for a new velocity profile (no allocation after the first).
+    pub fn update(&mut self, grid: &Grid, u: &[f64]) {
+        let c = grid.centres();
+        let n = c.len();
+        self.z.clear();
+        self.u.clear();
+        self.slope.clear();
+        self.z.push(0.0);
+        self.u.push(0.0);
+        self.z.extend_from_slice(c);
+        self.u.extend_from_slice(u);
+        for k in 0..n {
+            self.slope
+                .push((self.u[k + 1] - self.u[k]) / (self.z[k + 1] - self.z[k]));
+        }
+        self.top = c[n - 1];
+        self.u_top = u[n - 1];
+        if self.bucket.is_empty() || self.inv_bucket == 0.0 {
+            let min_w = grid.widths().iter().copied().fold(f64::INFINITY, f64::min);
+            let nb = ((self.top / min_w).ceil() as usize + 1).clamp(1, MAX_BUCKETS);
+            self.inv_bucket = nb as f64 / self.top;
+            self.bucket = (0..=nb)
+                .map(|b| {
+                    let zb = b as f64 / self.inv_bucket;
+                    (self.z.partition_point(|&z| z <= zb).saturating_sub(1)).min(n - 1) as u32
+                })
+                .collect();
+        }
+    }
+
+    /// The velocity at height `z`.
+    #[inline(always)]
+    pub fn at(&self, z: f64) -> f64 {
+        if !(z > 0.0) {
+            return 0.0;
+        }
+        if z >= self.top {
+            return self.u_top;
+        }
+        let b = ((z * self.inv_bucket) as usize).min(self.bucket.len() - 1);
+        let mut k = self.bucket[b] as usize;
+        while z >= self.z[k + 1] {
+            k += 1;
+        }
+        self.u[k] + self.slope[k] * (z - self.z[k])
+    }
+}
+
+/// Gravity with buoyancy plus drag from the fluid velocity at the grain, integrated together
+/// with the grain's other forces over each step (`saltus_drag_laws::integrate`): exact for a
+/// held grain and for a settling grain, for any dt/τ_p. Grain density 1, body acceleration
+/// (0, −1) (internal units: g̃ = 1). The fluid velocity is taken at the grain's predicted
+/// mid-step height z + v_z dt/2 and held over the step (second order for a grain crossing a
+/// shear flow); when the step is stiff (dt/τ_p ≳ 10⁻³) the adaptive path follows the grain
+/// through the profile. The per-grain drag constants are in
+/// [`saltus_dem_core::Grains::ext`].
 pub struct FluidForce<'a, D: DragLaw> {
     /// The drag law.
     pub law: &'a D,
-    /// Fluid density and viscosity.
-    pub fluid: Fluid,
-    /// Fluid velocity at the cell centres.
-    pub u: &'a [f64],
-    /// The fluid grid.
-    pub grid: &'a Grid,
+    /// The fluid velocity.
+    pub table: &'a VelocityTable,
 }
 
 impl<D: DragLaw> ExternalForce for FluidForce<'_, D> {
-    const RELAX: bool = true;
+    const DRAG: bool = true;
     const RECORD: bool = true;
 
     #[inline]
@@ -32,17 +112,37 @@ impl<D: DragLaw> ExternalForce for FluidForce<'_, D> {
         DVec2::new(0.0, -1.0)
     }
 
-    #[inline]
-    fn relax(&self, g: GrainRef, dt: f64) -> DVec2 {
-        let uf = self.grid.interpolate(self.u, g.pos.y);
-        let ur = glam::DVec2::new(uf - g.vel.x, -g.vel.y);
-        let grain = Grain {
-            diameter: 2.0 * g.radius,
-            density: 1.0,
-        };
-        let ur1 = self.law.relax(ur, self.fluid, grain, dt);
-        DVec2::new(uf - ur1.x, -ur1.y)
+    #[inline(always)]
+    fn flow(&self, g: GrainRef, a: DVec2, dt: f64) -> Flow {
+        let z0 = g.pos.y;
+        let u_mid = self.table.at(z0 + 0.5 * dt * g.vel.y);
+        let s = drag_step_in_profile(
+            self.law,
+            &GrainConstants(g.ext),
+            g.vel,
+            a,
+            dt,
+            u_mid,
+            |zeta| self.table.at(z0 + zeta),
+        );
+        Flow {
+            dv: s.dv,
+            dv_mean: s.dv_mean,
+        }
     }
+}
+
+/// The per-grain drag constants of `law` for a grain of radius `r` (density 1) in `fluid`, as
+/// stored in [`saltus_dem_core::Grains::ext`].
+pub fn drag_constants<D: DragLaw>(law: &D, fluid: Fluid, r: f64) -> [f64; 4] {
+    law.grain_constants(
+        fluid,
+        Grain {
+            diameter: 2.0 * r,
+            density: 1.0,
+        },
+    )
+    .0
 }
 
 /// Volume of the part of a sphere of radius `r` centred at `zc` between heights `a` < `b`:

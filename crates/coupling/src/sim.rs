@@ -14,7 +14,9 @@ use saltus_fluid_rans::{
     Column, ColumnParams, Exchange, GridSpec, MIN_FLUID_FRACTION, MomentumForm, TurbulenceClosure,
 };
 
-use crate::forces::{ExchangeBuffers, FluidForce, SLAB_DEPTH, project_exchange};
+use crate::forces::{
+    ExchangeBuffers, FluidForce, SLAB_DEPTH, VelocityTable, drag_constants, project_exchange,
+};
 use crate::scene::{BedSource, Coupling, Resolved, Scene};
 use crate::{CouplingError, Observer, SampleView};
 
@@ -33,6 +35,8 @@ pub struct FluidPart<D: DragLaw, T: TurbulenceClosure> {
     pub fluid: Fluid,
     /// Exchange buffers of the last update.
     pub buffers: ExchangeBuffers,
+    /// The fluid velocity tabulated for the grains (refreshed at every fluid update).
+    pub table: VelocityTable,
     /// DEM steps since the last fluid update.
     pub steps_since_update: u32,
     /// Σ over the fluid updates of the averaging window of the fluid shear stress at the
@@ -91,7 +95,14 @@ impl<D: DragLaw, T: TurbulenceClosure> FluidPart<D, T> {
             beta: &self.buffers.beta,
         };
         self.column.advance(dt, tau, Some(&x))?;
+        self.refresh_table();
         Ok(())
+    }
+
+    /// Tabulates the current fluid velocity for the grains.
+    pub fn refresh_table(&mut self) {
+        self.table
+            .update(self.column.grid(), self.column.velocity());
     }
 
     /// Adds the state after a fluid update over `interval` to the time averages; `u_old`
@@ -391,6 +402,7 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
                         viscosity: resolved.nu(),
                     },
                     buffers: ExchangeBuffers::new(n),
+                    table: VelocityTable::default(),
                     steps_since_update: 0,
                     tau_f_sum: vec![0.0; n],
                     force_sum: vec![0.0; n],
@@ -401,6 +413,11 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
                 })
             }
         };
+        let mut dem = dem;
+        if let Some(f) = &fluid {
+            let (law, fl) = (&f.law, f.fluid);
+            dem.set_external_constants(|r| drag_constants(law, fl, r));
+        }
         let t0 = dem.time();
         let t = &scene.time;
         let o = &scene.outputs;
@@ -473,6 +490,7 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
         let zero = vec![DVec2::ZERO; grains.len()];
         // clear-water start, then the bed's drag
         f.column.solve_steady(tau, None, 1e-10, 2000)?;
+        f.refresh_table();
         if f.coupling == Coupling::OneWay {
             return Ok(());
         }
@@ -547,12 +565,9 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
                     let left = (f.every - f.steps_since_update) as u64;
                     let n = left.min(steps);
                     {
-                        let u = f.column.velocity();
                         let ext = FluidForce {
                             law: &f.law,
-                            fluid: f.fluid,
-                            u,
-                            grid: f.column.grid(),
+                            table: &f.table,
                         };
                         self.dem.run(n, &ext)?;
                     }

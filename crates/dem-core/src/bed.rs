@@ -7,24 +7,7 @@ use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
 use crate::contact::ContactModel;
-use crate::{Dem, DemError, DemParams, ExternalForce, GrainRef, Grains, Gravity};
-
-/// Gravity plus the settling aid of [`BedSpec::damping`].
-struct DampedGravity {
-    g: DVec2,
-    rate: f64,
-}
-
-impl ExternalForce for DampedGravity {
-    const RELAX: bool = true;
-    const RECORD: bool = false;
-    fn body_acceleration(&self) -> DVec2 {
-        self.g
-    }
-    fn relax(&self, grain: GrainRef, dt: f64) -> DVec2 {
-        grain.vel * (-self.rate * dt).exp()
-    }
-}
+use crate::{Dem, DemError, DemParams, Grains, Gravity, LinearDamping};
 
 /// Grain-size distribution: diameters uniform in [min, max] (in units of the median d; the
 /// default [0.8, 1.2] is symmetric so its median is 1).
@@ -231,7 +214,7 @@ pub fn prepare<M: ContactModel>(
         });
     }
     let mut dem = Dem::new(model, params, grains)?;
-    let gravity = DampedGravity {
+    let damped = LinearDamping {
         g: Gravity::default().0,
         rate: spec.damping.max(0.0),
     };
@@ -239,7 +222,11 @@ pub fn prepare<M: ContactModel>(
     let mut ke = f64::INFINITY;
     let mut settled = false;
     while dem.time() < spec.max_time {
-        dem.run(chunk, &gravity)?;
+        if damped.rate > 0.0 {
+            dem.run(chunk, &damped)?;
+        } else {
+            dem.run(chunk, &Gravity::default())?;
+        }
         let d = dem.diagnostics();
         ke = (d.kinetic_translational + d.kinetic_rotational) / mobile.max(1) as f64;
         progress(dem.time(), ke);

@@ -16,8 +16,13 @@ pub struct Grains {
     pub id: Vec<u32>,
     /// Position (x, z).
     pub pos: Vec<DVec2>,
-    /// Velocity (v_x, v_z).
+    /// Velocity (v_x, v_z) at the end of the last step (during a run the integrator keeps the
+    /// velocity its dashpots see here: v(n+½), or the step average with a velocity-dependent
+    /// force).
     pub vel: Vec<DVec2>,
+    /// With a velocity-dependent force: the velocity at the end of the current step before
+    /// the trapezoidal correction (integrator scratch, not part of the state).
+    pub vel_end: Vec<DVec2>,
     /// Angular velocity ω_y.
     pub spin: Vec<f64>,
     /// Radius.
@@ -32,6 +37,9 @@ pub struct Grains {
     pub force: Vec<DVec2>,
     /// Contact torque about y of the last force evaluation.
     pub torque: Vec<f64>,
+    /// Constants of the external force for this grain (e.g. its drag coefficients: see
+    /// [`crate::Dem::set_external_constants`]); opaque to the DEM, carried through re-sorting.
+    pub ext: Vec<[f64; 4]>,
     /// Velocity change by non-contact forces in the last full step (only recorded when the
     /// external force asks for it: see [`crate::ExternalForce::RECORD`]).
     pub external_dv_last: Vec<DVec2>,
@@ -57,6 +65,8 @@ impl Grains {
         self.id.push(id);
         self.pos.push(pos);
         self.vel.push(if glued { DVec2::ZERO } else { vel });
+        self.vel_end.push(DVec2::ZERO);
+        self.ext.push([0.0; 4]);
         self.spin.push(if glued { 0.0 } else { spin });
         self.radius.push(r);
         self.mass.push(m);
@@ -109,6 +119,8 @@ impl Grains {
         apply(&mut self.id, order);
         apply(&mut self.pos, order);
         apply(&mut self.vel, order);
+        apply(&mut self.vel_end, order);
+        apply(&mut self.ext, order);
         apply(&mut self.spin, order);
         apply(&mut self.radius, order);
         apply(&mut self.mass, order);
@@ -126,6 +138,8 @@ impl Grains {
         [
             self.id.len(),
             self.vel.len(),
+            self.vel_end.len(),
+            self.ext.len(),
             self.spin.len(),
             self.radius.len(),
             self.mass.len(),

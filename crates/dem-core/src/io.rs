@@ -10,7 +10,7 @@ use std::path::Path;
 
 use glam::DVec2;
 
-use crate::{DemError, DemState, Fnv, Grains};
+use crate::{ContactStats, DemError, DemState, Fnv, Grains};
 
 fn io_err(path: &Path, reason: impl std::fmt::Display) -> DemError {
     DemError::Io {
@@ -297,7 +297,14 @@ pub fn write_state(w: &mut BinWriter, st: &DemState) {
     );
     w.f64s(&st.history);
     w.f64s(&st.wall_history);
-    w.f64(st.disp_bound);
+    w.dvec2s(&st.x_ref);
+    w.f64s(&st.peak);
+    w.f64s(&st.approach);
+    let cs = &st.contact_stats;
+    w.f64(cs.run_max_overlap);
+    w.f64(cs.max_impact_speed);
+    let counts: Vec<f64> = cs.counts().iter().map(|&c| c as f64).collect();
+    w.f64s(&counts);
     w.u64(st.builds);
     w.u64(st.step);
     w.f64(st.time);
@@ -315,7 +322,20 @@ pub fn read_state(r: &mut BinReader<'_>) -> Result<DemState, DemError> {
         shift: r.u32s()?.into_iter().map(|x| x as i32 as i8).collect(),
         history: r.f64s()?,
         wall_history: r.f64s()?,
-        disp_bound: r.f64()?,
+        x_ref: r.dvec2s()?,
+        peak: r.f64s()?,
+        approach: r.f64s()?,
+        contact_stats: {
+            let run_max = r.f64()?;
+            let max_speed = r.f64()?;
+            let counts: Vec<u64> = r.f64s()?.into_iter().map(|c| c as u64).collect();
+            ContactStats::from_counts(&counts, run_max, max_speed).ok_or_else(|| DemError::Io {
+                path: r.path.clone(),
+                reason:
+                    "contact statistics of the wrong size (a checkpoint of another saltus version)"
+                        .into(),
+            })?
+        },
         builds: r.u64()?,
         step: r.u64()?,
         time: r.f64()?,

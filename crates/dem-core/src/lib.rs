@@ -25,7 +25,11 @@ pub use contact::{
 };
 pub use glam::DVec2;
 pub use grains::Grains;
-pub use sim::{Dem, DemParams, DemState, Diagnostics, ExternalForce, Fnv, GrainRef, Gravity};
+pub use sim::stats;
+pub use sim::{
+    ContactStats, Dem, DemParams, DemState, Diagnostics, ExternalForce, Flow, Fnv, GrainRef,
+    Gravity, LinearDamping,
+};
 
 /// Errors of the DEM.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

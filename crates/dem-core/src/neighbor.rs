@@ -31,6 +31,11 @@ pub struct NeighborList<M: ContactModel> {
     pub pair: Vec<M::Pair>,
     /// Contact history.
     pub hist: Vec<M::History>,
+    /// Peak overlap of each pair's current contact episode (0 when not in contact):
+    /// diagnostics, carried like the history.
+    pub peak: Vec<f64>,
+    /// Normal approach speed at the first touch of each pair's current episode.
+    pub approach: Vec<f64>,
     /// CSR over the first grain: pairs of grain i as first are `first[i]..first[i+1]`.
     pub first: Vec<u32>,
     /// Number of builds so far.
@@ -45,6 +50,8 @@ impl<M: ContactModel> Default for NeighborList<M> {
             shift: Vec::new(),
             pair: Vec::new(),
             hist: Vec::new(),
+            peak: Vec::new(),
+            approach: Vec::new(),
             first: vec![0],
             builds: 0,
         }
@@ -240,6 +247,8 @@ pub fn build<M: ContactModel>(
         shift: Vec::with_capacity(total),
         pair: Vec::with_capacity(total),
         hist: Vec::with_capacity(total),
+        peak: Vec::with_capacity(total),
+        approach: Vec::with_capacity(total),
         first: vec![0; n + 1],
         builds: old.map_or(0, |o| o.builds) + 1,
     };
@@ -250,8 +259,10 @@ pub fn build<M: ContactModel>(
             list.shift.push(s);
         }
     }
-    // history: merge-join with the old list (both sorted by (i, j))
+    // history and episode diagnostics: merge-join with the old list (both sorted by (i, j))
     list.hist = vec![M::History::default(); total];
+    list.peak = vec![0.0; total];
+    list.approach = vec![0.0; total];
     if let Some(o) = old {
         let mut a = 0usize;
         for k in 0..total {
@@ -261,6 +272,8 @@ pub fn build<M: ContactModel>(
             }
             if a < o.len() && (o.pi[a], o.pj[a]) == key {
                 list.hist[k] = o.hist[a];
+                list.peak[k] = o.peak[a];
+                list.approach[k] = o.approach[a];
             }
         }
     }
@@ -273,6 +286,8 @@ pub fn build<M: ContactModel>(
 /// (pairs, shifts, histories) is identical to the one saved.
 pub fn finalize<M: ContactModel>(list: &mut NeighborList<M>, model: &M, grains: &Grains) {
     let n = grains.len();
+    list.peak.resize(list.pi.len(), 0.0);
+    list.approach.resize(list.pi.len(), 0.0);
     list.pair = list
         .pi
         .par_iter()
@@ -295,12 +310,18 @@ pub fn remap_history<M: ContactModel>(
     old: &NeighborList<M>,
     new_of_old: &[usize],
 ) -> NeighborList<M> {
-    let mut rows: Vec<(u32, u32, M::History)> = (0..old.len())
-        .filter(|&k| old.hist[k] != M::History::default())
+    let mut rows: Vec<(u32, u32, M::History, f64, f64)> = (0..old.len())
+        .filter(|&k| old.hist[k] != M::History::default() || old.peak[k] != 0.0)
         .map(|k| {
             let a = new_of_old[old.pi[k] as usize] as u32;
             let b = new_of_old[old.pj[k] as usize] as u32;
-            (a.min(b), a.max(b), old.hist[k])
+            (
+                a.min(b),
+                a.max(b),
+                old.hist[k],
+                old.peak[k],
+                old.approach[k],
+            )
         })
         .collect();
     rows.sort_unstable_by_key(|r| (r.0, r.1));
@@ -308,6 +329,8 @@ pub fn remap_history<M: ContactModel>(
         pi: rows.iter().map(|r| r.0).collect(),
         pj: rows.iter().map(|r| r.1).collect(),
         hist: rows.iter().map(|r| r.2).collect(),
+        peak: rows.iter().map(|r| r.3).collect(),
+        approach: rows.iter().map(|r| r.4).collect(),
         builds: old.builds,
         ..Default::default()
     }

@@ -179,7 +179,14 @@ fn identical_for_any_thread_count() {
     );
 }
 /// Re-mint only on an intended change of the physics or its numerics.
-const GOLDEN_STATE_HASH: u64 = 0xc843_bf79_2dc0_8bb1;
+///
+/// History: 0xc843_bf79_2dc0_8bb1 until the neighbour list was rebuilt on true displacements
+/// (the two largest since the last build exceeding the skin) instead of on a bound from the
+/// largest speed (issue 10). The kernels' arithmetic did not change: with the old rebuild
+/// schedule restored, the restructured kernels reproduce 0xc843_bf79_2dc0_8bb1 bit for bit;
+/// the new schedule rebuilds (and re-sorts) at other steps, which reorders the grains and
+/// hence the summation order of their forces.
+const GOLDEN_STATE_HASH: u64 = 0xa331_4ff9_1463_41e9;
 
 /// Export → binary file → import continues bitwise identically (tangential histories and
 /// neighbour lists included).

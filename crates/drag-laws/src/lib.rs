@@ -22,7 +22,9 @@
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
+pub mod integrate;
 mod paper;
+pub use integrate::{DragRates, DragStep, GrainConstants, drag_step, drag_step_in_profile};
 pub use paper::{PaperForm, RarefiedKnudsen, Spherical, StokesOnly};
 
 /// Fluid properties seen by a grain.
@@ -134,6 +136,33 @@ pub trait DragLaw: Send + Sync + std::fmt::Debug {
             hi *= 2.0;
         }
         bracketed_root(f, 0.0, hi)
+    }
+
+    /// Constants of this law for one grain in one fluid, computed once per grain (they are
+    /// carried in a grain column and passed to [`DragLaw::rates`] every step). The default
+    /// stores (d, 1/m, ρf, ν) for the default `rates`; the seed's laws store the coefficients
+    /// of φ(w) = c₀ + c₁√w + c₂w.
+    fn grain_constants(&self, fluid: Fluid, grain: Grain) -> GrainConstants {
+        GrainConstants([
+            grain.diameter,
+            1.0 / grain.mass(),
+            fluid.density,
+            fluid.viscosity,
+        ])
+    }
+
+    /// The drag rates at relative speed `w` ≥ 0 for a grain with constants `c` (from
+    /// [`DragLaw::grain_constants`]): φ = a(w)/w and λ∥ = da/dw (a = |F|/m), as used by
+    /// [`integrate::drag_step`]. The default evaluates [`DragLaw::force_magnitude`] and
+    /// [`DragLaw::force_derivative`] (φ at w → 0 from Re_p = 10⁻⁹).
+    fn rates(&self, w: f64, c: &GrainConstants) -> DragRates {
+        let [d, inv_m, density, viscosity] = c.0;
+        let fluid = Fluid { density, viscosity };
+        let w_eff = w.max(1e-9 * viscosity / d);
+        DragRates {
+            phi: self.force_magnitude(w_eff, fluid, d) / w_eff * inv_m,
+            slope: self.force_derivative(w, fluid, d) * inv_m,
+        }
     }
 
     /// **Stable velocity update.** The relative velocity after a time `dt` under drag alone,

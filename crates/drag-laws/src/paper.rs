@@ -4,7 +4,7 @@ use glam::DVec2;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::FRAC_PI_8;
 
-use crate::{DragError, DragLaw, Fluid, Grain};
+use crate::{DragError, DragLaw, DragRates, Fluid, Grain, GrainConstants};
 
 /// The seed's drag form with parameters (Re_c, C_d∞), and its closed forms.
 ///
@@ -172,9 +172,38 @@ impl PaperForm {
     }
 }
 
+impl PaperForm {
+    /// (c₀, c₁, c₂) with φ(w) = a(w)/w = c₀ + c₁√w + c₂w: c₀ = Kα², c₁ = 2Kαβ, c₂ = Kβ²
+    /// (K = 3ρf/(4ρp d)); c₀ is the Stokes rate 1/τ_p(0) = 18 ρf ν Re_c/(24 ρp d²).
+    pub fn grain_constants(&self, fluid: Fluid, grain: Grain) -> GrainConstants {
+        let (a, b) = self.alpha_beta(fluid, grain.diameter);
+        let k = 0.75 * fluid.density / (grain.density * grain.diameter);
+        GrainConstants([k * a * a, 2.0 * k * a * b, k * b * b, 0.0])
+    }
+
+    /// φ = c₀ + c₁√w + c₂w and λ∥ = da/dw = c₀ + (3/2)c₁√w + 2c₂w from the constants of
+    /// [`PaperForm::grain_constants`]: one square root, no division.
+    #[inline(always)]
+    pub fn rates(c: &GrainConstants, w: f64) -> DragRates {
+        let [c0, c1, c2, _] = c.0;
+        let sw = w.sqrt();
+        DragRates {
+            phi: c0 + c1 * sw + c2 * w,
+            slope: c0 + 1.5 * c1 * sw + 2.0 * c2 * w,
+        }
+    }
+}
+
 impl DragLaw for PaperForm {
     fn name(&self) -> &'static str {
         "paper-form"
+    }
+    fn grain_constants(&self, fluid: Fluid, grain: Grain) -> GrainConstants {
+        PaperForm::grain_constants(self, fluid, grain)
+    }
+    #[inline(always)]
+    fn rates(&self, w: f64, c: &GrainConstants) -> DragRates {
+        PaperForm::rates(c, w)
     }
     #[inline]
     fn drag_coefficient(&self, re_p: f64, _diameter: f64) -> f64 {
@@ -209,6 +238,14 @@ macro_rules! delegate_to_form {
         impl DragLaw for $ty {
             fn name(&self) -> &'static str {
                 $name
+            }
+            fn grain_constants(&self, fluid: Fluid, grain: Grain) -> GrainConstants {
+                let ($s, $d) = (self, grain.diameter);
+                $form.grain_constants(fluid, grain)
+            }
+            #[inline(always)]
+            fn rates(&self, w: f64, c: &GrainConstants) -> DragRates {
+                PaperForm::rates(c, w)
             }
             #[inline]
             fn drag_coefficient(&self, re_p: f64, diameter: f64) -> f64 {

@@ -1,0 +1,122 @@
+//! Non-contact forces on grains: a constant body acceleration plus an optional
+//! velocity-dependent part (drag) that the integrator solves together with the other forces.
+
+use glam::DVec2;
+
+/// What a non-contact force needs to know about a grain.
+#[derive(Debug, Clone, Copy)]
+pub struct GrainRef {
+    /// Index in the columns (changes when grains are re-sorted).
+    pub index: usize,
+    /// Position (x, z) at the start of the step.
+    pub pos: DVec2,
+    /// Velocity at the start of the step.
+    pub vel: DVec2,
+    /// Radius.
+    pub radius: f64,
+    /// The grain's constants owned by the external force ([`crate::Grains::ext`]), e.g. the
+    /// drag law's per-grain coefficients.
+    pub ext: [f64; 4],
+}
+
+/// The velocity-dependent force's share of one step (see [`ExternalForce::flow`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Flow {
+    /// v(dt) − v(0) − a dt: the velocity change due to the velocity-dependent force over the
+    /// step, with a the constant acceleration by all other forces.
+    pub dv: DVec2,
+    /// (1/dt)∫v dt − v(0) − a dt/2: its share of the step-averaged velocity.
+    pub dv_mean: DVec2,
+}
+
+/// Non-contact forces on grains: a constant body acceleration (gravity with buoyancy) and,
+/// when [`ExternalForce::DRAG`] is set, a velocity-dependent force (e.g. fluid drag) that the
+/// integrator solves **together with** the contact forces of the step.
+///
+/// The step then reads (x, v, a_c at the step's start; a_c = contacts/m + body acceleration):
+///
+/// * `flow` integrates dv/dt = a_c + f(v) over dt with a_c held constant and returns the
+///   drag's shares of v(dt) and of the mean velocity v̄;
+/// * x ← x + v̄ dt;
+/// * contact forces at the new positions (with v̄ in the dashpots);
+/// * v ← v(dt) + (a_c,new − a_c) dt/2 (the trapezoidal correction for the change of the
+///   contact force over the step).
+///
+/// Without a velocity-dependent force this is exactly velocity Verlet; with it, a grain held
+/// by its contacts receives exactly the drag impulse F dt per step, and a settling grain
+/// follows the law's own solution (see `saltus_drag_laws::integrate`).
+pub trait ExternalForce: Sync {
+    /// Whether [`ExternalForce::flow`] is called (skip it when false: plain velocity Verlet).
+    const DRAG: bool;
+    /// Whether the velocity change by the velocity-dependent force is recorded per grain in
+    /// [`crate::Grains::external_dv_last`] and [`crate::Grains::external_dv_accum`].
+    const RECORD: bool;
+    /// The constant body acceleration (e.g. (0, −g̃)).
+    fn body_acceleration(&self) -> DVec2;
+    /// The velocity-dependent force's share of a step of length `dt` for a grain at the
+    /// step's start, under the constant acceleration `a_other` by all other forces. Must be
+    /// stable for any `dt`.
+    fn flow(&self, grain: GrainRef, a_other: DVec2, dt: f64) -> Flow;
+}
+
+/// Gravity only (buoyancy-reduced, internal units: |g̃| = 1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gravity(pub DVec2);
+
+impl Default for Gravity {
+    fn default() -> Self {
+        Gravity(DVec2::new(0.0, -1.0))
+    }
+}
+
+impl ExternalForce for Gravity {
+    const DRAG: bool = false;
+    const RECORD: bool = false;
+    #[inline]
+    fn body_acceleration(&self) -> DVec2 {
+        self.0
+    }
+    #[inline]
+    fn flow(&self, _grain: GrainRef, _a: DVec2, _dt: f64) -> Flow {
+        Flow::default()
+    }
+}
+
+/// A linear, isotropic damping dv/dt = a − γ v toward rest (γ in 1/time), solved exactly
+/// with a constant: dv = (a/γ − v)(1 − e^{−γdt}) − a dt and the matching mean. A numerical aid
+/// for settling beds ([`crate::bed::BedSpec::damping`]), also a small worked example of
+/// [`ExternalForce`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinearDamping {
+    /// Body acceleration.
+    pub g: DVec2,
+    /// Damping rate γ ≥ 0.
+    pub rate: f64,
+}
+
+impl ExternalForce for LinearDamping {
+    const DRAG: bool = true;
+    const RECORD: bool = false;
+    fn body_acceleration(&self) -> DVec2 {
+        self.g
+    }
+    fn flow(&self, g: GrainRef, a: DVec2, dt: f64) -> Flow {
+        let x = self.rate * dt;
+        if x == 0.0 {
+            return Flow::default();
+        }
+        // φ₁(−x) = (1 − e^{−x})/x, φ₂(−x) = (e^{−x} − 1 + x)/x²
+        let em1 = (-x).exp_m1();
+        let phi1 = -em1 / x;
+        let phi2 = if x < 1e-4 {
+            0.5 - x / 6.0 + x * x / 24.0
+        } else {
+            (em1 + x) / (x * x)
+        };
+        // relative velocity to rest: y = −v; F = −a − γ y = −a + γ v
+        Flow {
+            dv: dt * ((phi1 - 1.0) * a - phi1 * self.rate * g.vel),
+            dv_mean: dt * ((phi2 - 0.5) * a - phi2 * self.rate * g.vel),
+        }
+    }
+}

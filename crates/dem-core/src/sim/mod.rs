@@ -1,0 +1,565 @@
+//! The DEM simulation: the step driver. The passes live in their own modules:
+//!
+//! * [`pairs`]: the pair kernel (contact forces of the neighbour-list pairs, per chunk);
+//! * [`grain_pass`]: per-grain force sums and the time integration;
+//! * [`rebuild`]: when and how the neighbour list is rebuilt;
+//! * [`state`]: the portable state, hashes and diagnostics;
+//! * [`external`]: the non-contact-force interface ([`ExternalForce`]);
+//! * [`stats`]: contact diagnostics over a run.
+
+use std::sync::Arc;
+
+use glam::DVec2;
+use rayon::prelude::*;
+
+use crate::contact::{Body, ContactModel};
+use crate::neighbor::{NeighborList, wrap_x};
+use crate::{DemError, Grains};
+
+pub mod external;
+mod grain_pass;
+mod pairs;
+pub mod params;
+mod rebuild;
+pub mod state;
+pub mod stats;
+
+pub use external::{ExternalForce, Flow, GrainRef, Gravity, LinearDamping};
+pub use params::DemParams;
+pub use state::{DemState, Diagnostics, Fnv};
+pub use stats::ContactStats;
+
+use grain_pass::{GrainChunk, PassFlags, grain_chunk, push_top2};
+use pairs::{Acc, ChunkScratch, PairChunk, State, pair_chunk};
+
+/// Grains per parallel task (and per accumulation chunk: the summation order depends on it,
+/// never on the thread count).
+const GRAIN_CHUNK: usize = 512;
+/// Below this many chunks a pass runs on the calling thread: waking the pool costs more
+/// than it saves (results are identical either way).
+const MIN_PARALLEL_CHUNKS: usize = 4;
+
+/// A quasi-2D DEM of spheres in the x–z plane, periodic in x, with glued bottom grains, an
+/// optional flat bottom wall and a reflective top, generic over the contact model.
+#[derive(Debug)]
+pub struct Dem<M: ContactModel> {
+    params: DemParams,
+    model: M,
+    grains: Grains,
+    list: NeighborList<M>,
+    /// Per-grain contact-force accumulators of the current step (phase 1 → phase 2).
+    acc: Vec<Acc>,
+    /// Per-chunk scratch buffers of the pair kernel, kept between steps (no allocation in
+    /// the step loop).
+    scratch: Vec<ChunkScratch<M::History>>,
+    wall_pair: Vec<M::Pair>,
+    wall_hist: Vec<M::History>,
+    /// Positions at the last list build.
+    x_ref: Vec<DVec2>,
+    dt: f64,
+    contact_time: f64,
+    step: u64,
+    time: f64,
+    forces_valid: bool,
+    max_overlap: f64,
+    contacts: usize,
+    stats: ContactStats,
+    pool: Option<Arc<rayon::ThreadPool>>,
+}
+
+/// Outcome of one pass.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PassResult {
+    /// Largest squared drift velocity of the pass.
+    pub max_v2: f64,
+    pub finite: bool,
+    pub max_overlap: f64,
+    /// Touching pairs (wall contacts excluded).
+    pub contacts: usize,
+    /// Mobile grains touching the bottom wall.
+    pub floor_contacts: u64,
+    /// Reflections at the top.
+    pub top_hits: u64,
+    /// The two largest squared displacements since the last list build.
+    pub disp2: (f64, f64),
+}
+
+impl PassResult {
+    fn merge(a: PassResult, b: PassResult) -> PassResult {
+        let mut disp2 = a.disp2;
+        push_top2(&mut disp2, b.disp2.0);
+        push_top2(&mut disp2, b.disp2.1);
+        PassResult {
+            max_v2: a.max_v2.max(b.max_v2),
+            finite: a.finite && b.finite,
+            max_overlap: a.max_overlap.max(b.max_overlap),
+            contacts: a.contacts + b.contacts,
+            floor_contacts: a.floor_contacts + b.floor_contacts,
+            top_hits: a.top_hits + b.top_hits,
+            disp2,
+        }
+    }
+    pub(crate) const EMPTY: PassResult = PassResult {
+        max_v2: 0.0,
+        finite: true,
+        max_overlap: 0.0,
+        contacts: 0,
+        floor_contacts: 0,
+        top_hits: 0,
+        disp2: (0.0, 0.0),
+    };
+}
+
+impl<M: ContactModel> Dem<M> {
+    /// A simulation of `grains` (positions are wrapped into [0, L)). The time step is
+    /// t_c/N for the softest-to-resolve pair: two grains of the smallest diameter (or
+    /// `params.dt` if given).
+    pub fn new(model: M, params: DemParams, mut grains: Grains) -> Result<Self, DemError> {
+        params.validate()?;
+        if !grains.consistent() {
+            return Err(DemError::Invalid {
+                field: "grains",
+                value: grains.len() as f64,
+                allowed: "all grain columns must have the same length",
+            });
+        }
+        let rmax = grains.max_radius();
+        let reach = 2.0 * rmax + params.skin;
+        if params.length < 3.0 * reach {
+            return Err(DemError::Invalid {
+                field: "length",
+                value: params.length,
+                allowed: "periodic length must be at least 3 x (largest diameter + skin)",
+            });
+        }
+        for i in 0..grains.len() {
+            let p = grains.pos[i];
+            if !(p.is_finite()
+                && grains.vel[i].is_finite()
+                && grains.radius[i] > 0.0
+                && grains.radius[i].is_finite())
+            {
+                return Err(DemError::NonFinite {
+                    grain: grains.id[i],
+                    step: 0,
+                    what: "initial position, velocity or radius",
+                });
+            }
+            if p.y > params.height {
+                return Err(DemError::Invalid {
+                    field: "height",
+                    value: params.height,
+                    allowed: "every grain must start below the top of the domain",
+                });
+            }
+            grains.pos[i].x = wrap_x(p.x, params.length);
+        }
+        let rmin = grains.radius.iter().copied().fold(f64::INFINITY, f64::min);
+        let mut contact_time = f64::INFINITY;
+        if rmin.is_finite() {
+            let m = std::f64::consts::FRAC_PI_6 * (2.0 * rmin).powi(3);
+            let b = Body {
+                radius: rmin,
+                inv_mass: 1.0 / m,
+            };
+            contact_time = model.contact_time(&b, &b, 0.0);
+        }
+        let dt = params.dt.unwrap_or(contact_time / params.steps_per_contact);
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(DemError::Invalid {
+                field: "dt",
+                value: dt,
+                allowed: "time step could not be derived from the contact time; give `dt`",
+            });
+        }
+        let wall_pair = (0..grains.len())
+            .map(|i| model.pair(&grains.body(i), &Body::WALL))
+            .collect();
+        let n = grains.len();
+        let x_ref = grains.pos.clone();
+        Ok(Self {
+            params,
+            model,
+            grains,
+            list: NeighborList::default(),
+            acc: vec![Acc::default(); n],
+            scratch: Vec::new(),
+            wall_pair,
+            wall_hist: vec![M::History::default(); n],
+            x_ref,
+            dt,
+            contact_time,
+            step: 0,
+            time: 0.0,
+            forces_valid: false,
+            max_overlap: 0.0,
+            contacts: 0,
+            stats: ContactStats::default(),
+            pool: None,
+        })
+    }
+
+    /// Runs all parallel work on a dedicated pool of `threads` threads (results are bitwise
+    /// identical for any count).
+    pub fn with_threads(mut self, threads: usize) -> Result<Self, DemError> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| DemError::Threads(e.to_string()))?;
+        self.pool = Some(Arc::new(pool));
+        Ok(self)
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &DemParams {
+        &self.params
+    }
+    /// The contact model.
+    pub fn model(&self) -> &M {
+        &self.model
+    }
+    /// The grains (read-only; use [`Dem::grains_mut`] to modify).
+    pub fn grains(&self) -> &Grains {
+        &self.grains
+    }
+    /// Mutable grains. Forces and neighbour list are recomputed before the next step.
+    pub fn grains_mut(&mut self) -> &mut Grains {
+        self.forces_valid = false;
+        &mut self.grains
+    }
+    /// Sets every grain's external-force constants ([`Grains::ext`]) from its radius, without
+    /// invalidating forces or lists (the constants are derived data: set them after building
+    /// or importing a state).
+    pub fn set_external_constants(&mut self, f: impl Fn(f64) -> [f64; 4]) {
+        let g = &mut self.grains;
+        for (e, &r) in g.ext.iter_mut().zip(&g.radius) {
+            *e = f(r);
+        }
+    }
+    /// Returns and zeroes the per-grain accumulated velocity change by the velocity-dependent
+    /// non-contact force ([`Grains::external_dv_accum`]) without invalidating forces or lists.
+    pub fn take_external_accumulator(&mut self) -> Vec<DVec2> {
+        self.grains.take_external_accumulator()
+    }
+
+    /// Time step (√(d/g̃)).
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+    /// Shortest binary contact time used for the time step (√(d/g̃)).
+    pub fn contact_time(&self) -> f64 {
+        self.contact_time
+    }
+    /// Steps taken.
+    pub fn step_count(&self) -> u64 {
+        self.step
+    }
+    /// Simulated time.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+    /// The neighbour list (with contact histories).
+    pub fn neighbor_list(&self) -> &NeighborList<M> {
+        &self.list
+    }
+    /// Sets step counter and time (for restarts).
+    pub fn set_clock(&mut self, step: u64, time: f64) {
+        self.step = step;
+        self.time = time;
+    }
+
+    fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        match &self.pool {
+            Some(p) => p.install(f),
+            None => f(),
+        }
+    }
+
+    /// One pass. `FORCES`: evaluate contact forces (phase 1 over pairs, chunk-local) and sum
+    /// them per grain, with the bottom wall, into force/torque; `KICK_END`: finish the
+    /// current step and commit contact histories; `START_NEXT`: begin the next step.
+    fn pass<E: ExternalForce, const FORCES: bool, const KICK_END: bool, const START_NEXT: bool>(
+        &mut self,
+        ext: &E,
+    ) -> PassResult {
+        let n = self.grains.len();
+        let nchunks = n.div_ceil(GRAIN_CHUNK);
+        let min_len = if nchunks < MIN_PARALLEL_CHUNKS {
+            nchunks.max(1)
+        } else {
+            1
+        };
+        let mut forces = PassResult::EMPTY;
+        if FORCES {
+            let dt = self.dt;
+            let model = &self.model;
+            let list = &mut self.list;
+            let g = &self.grains;
+            // pairs are sorted by first grain: split them at grain-chunk boundaries
+            let bounds: Vec<usize> = (0..=nchunks)
+                .map(|c| list.first[(c * GRAIN_CHUNK).min(n)] as usize)
+                .collect();
+            let mut hist_chunks: Vec<&mut [M::History]> = Vec::with_capacity(nchunks);
+            let mut peak_chunks: Vec<&mut [f64]> = Vec::with_capacity(nchunks);
+            let mut appr_chunks: Vec<&mut [f64]> = Vec::with_capacity(nchunks);
+            let mut rest: &mut [M::History] = &mut list.hist;
+            let mut rest_p: &mut [f64] = &mut list.peak;
+            let mut rest_a: &mut [f64] = &mut list.approach;
+            for c in 0..nchunks {
+                let len = bounds[c + 1] - bounds[c];
+                let (head, tail) = std::mem::take(&mut rest).split_at_mut(len);
+                hist_chunks.push(head);
+                rest = tail;
+                let (head, tail) = std::mem::take(&mut rest_p).split_at_mut(len);
+                peak_chunks.push(head);
+                rest_p = tail;
+                let (head, tail) = std::mem::take(&mut rest_a).split_at_mut(len);
+                appr_chunks.push(head);
+                rest_a = tail;
+            }
+            let cur = State {
+                pos: &g.pos,
+                vel: &g.vel,
+                spin: &g.spin,
+                radius: &g.radius,
+                inv_mass: &g.inv_mass,
+            };
+            let (pi, pj, shift, pair) = (&list.pi, &list.pj, &list.shift, &list.pair);
+            let length = self.params.length;
+            self.scratch.resize_with(nchunks, ChunkScratch::default);
+            let results: Vec<PassResult> = (
+                self.acc.par_chunks_mut(GRAIN_CHUNK),
+                hist_chunks.into_par_iter(),
+                peak_chunks.into_par_iter(),
+                appr_chunks.into_par_iter(),
+                self.scratch.par_iter_mut(),
+            )
+                .into_par_iter()
+                .with_min_len(min_len)
+                .enumerate()
+                .map(|(c, (acc, hist, peak, approach, scr))| {
+                    let (lo, hi) = (bounds[c], bounds[c + 1]);
+                    let chunk = PairChunk {
+                        base: c * GRAIN_CHUNK,
+                        pi: &pi[lo..hi],
+                        pj: &pj[lo..hi],
+                        shift: &shift[lo..hi],
+                        pair: &pair[lo..hi],
+                        hist,
+                        peak,
+                        approach,
+                        acc,
+                        length,
+                    };
+                    if KICK_END {
+                        pair_chunk::<M, true>(model, chunk, &cur, dt, scr)
+                    } else {
+                        pair_chunk::<M, false>(model, chunk, &cur, dt, scr)
+                    }
+                })
+                .collect();
+            for r in results {
+                forces = PassResult::merge(forces, r);
+            }
+            if KICK_END {
+                for scr in &self.scratch {
+                    for e in &scr.ended {
+                        self.stats.record(e);
+                    }
+                }
+            }
+        }
+        let fl = PassFlags {
+            dt: self.dt,
+            acc: ext.body_acceleration(),
+            height: self.params.height,
+            bottom_wall: self.params.bottom_wall,
+        };
+        let model = &self.model;
+        let wall_pair = &self.wall_pair;
+        let scratch = &self.scratch;
+        let x_ref = &self.x_ref;
+        let g = &mut self.grains;
+        let (radius, inv_mass, inv_inertia, ext_c) =
+            (&g.radius, &g.inv_mass, &g.inv_inertia, &g.ext);
+        let moved = (
+            g.pos.par_chunks_mut(GRAIN_CHUNK),
+            g.vel.par_chunks_mut(GRAIN_CHUNK),
+            g.vel_end.par_chunks_mut(GRAIN_CHUNK),
+            g.spin.par_chunks_mut(GRAIN_CHUNK),
+            g.force.par_chunks_mut(GRAIN_CHUNK),
+            g.torque.par_chunks_mut(GRAIN_CHUNK),
+            self.wall_hist.par_chunks_mut(GRAIN_CHUNK),
+            g.external_dv_last.par_chunks_mut(GRAIN_CHUNK),
+            g.external_dv_accum.par_chunks_mut(GRAIN_CHUNK),
+            self.acc.par_chunks_mut(GRAIN_CHUNK),
+        )
+            .into_par_iter()
+            .with_min_len(min_len)
+            .enumerate()
+            .map(
+                |(c, (pos, vel, vel_end, spin, force, torque, whist, dvl, dva, acc))| {
+                    let base = c * GRAIN_CHUNK;
+                    let end = base + pos.len();
+                    let chunk = GrainChunk {
+                        base,
+                        pos,
+                        vel,
+                        vel_end,
+                        spin,
+                        force,
+                        torque,
+                        whist,
+                        dvl,
+                        dva,
+                        acc,
+                        x_ref: &x_ref[base..end],
+                        ext: &ext_c[base..end],
+                        radius: &radius[base..end],
+                        inv_mass: &inv_mass[base..end],
+                        inv_inertia: &inv_inertia[base..end],
+                        wall_pair: &wall_pair[base..end],
+                    };
+                    grain_chunk::<M, E, FORCES, KICK_END, START_NEXT>(
+                        model, ext, &fl, chunk, scratch,
+                    )
+                },
+            )
+            .reduce(|| PassResult::EMPTY, PassResult::merge);
+        let r = PassResult {
+            max_overlap: forces.max_overlap.max(moved.max_overlap),
+            contacts: forces.contacts,
+            ..moved
+        };
+        if KICK_END {
+            self.stats.floor_contacts += r.floor_contacts;
+        }
+        if START_NEXT {
+            self.stats.top_hits += r.top_hits;
+        }
+        r
+    }
+
+    /// Evaluates forces for the current state without moving anything or changing contact
+    /// histories.
+    fn prepare<E: ExternalForce>(&mut self, ext: &E) {
+        self.rebuild();
+        let r = self.pass::<E, true, false, false>(ext);
+        self.max_overlap = r.max_overlap;
+        self.contacts = r.contacts;
+        self.forces_valid = true;
+    }
+
+    /// Rebuilds the neighbour list and evaluates contact forces for the current state, without
+    /// moving grains or changing contact histories (e.g. to inspect forces).
+    pub fn evaluate_forces<E: ExternalForce>(&mut self, ext: &E) {
+        match self.pool.clone() {
+            Some(pool) => pool.install(|| self.prepare(ext)),
+            None => self.prepare(ext),
+        }
+    }
+
+    /// Kernel benchmark hook: one contact-force evaluation over the current list (no rebuild,
+    /// no motion, histories untouched).
+    pub fn bench_force_kernel<E: ExternalForce>(&mut self, ext: &E) -> usize {
+        if !self.forces_valid {
+            self.evaluate_forces(ext);
+        }
+        let pool = self.pool.clone();
+        let r = match pool {
+            Some(p) => p.install(|| self.pass::<E, true, false, false>(ext)),
+            None => self.pass::<E, true, false, false>(ext),
+        };
+        r.contacts
+    }
+
+    /// Kernel benchmark hook: one integration pass (the start of a step: flow, drift) with
+    /// the stored forces.
+    pub fn bench_integrate_kernel<E: ExternalForce>(&mut self, ext: &E) {
+        if !self.forces_valid {
+            self.evaluate_forces(ext);
+        }
+        let pool = self.pool.clone();
+        match pool {
+            Some(p) => p.install(|| self.pass::<E, false, false, true>(ext)),
+            None => self.pass::<E, false, false, true>(ext),
+        };
+    }
+
+    /// Advances `steps` time steps (see [`ExternalForce`] for the scheme: velocity Verlet, with
+    /// the velocity-dependent force solved together with the contact forces). Stops with an
+    /// error naming grain and step if a value becomes non-finite or an overlap exceeds
+    /// `overlap_limit`.
+    pub fn run<E: ExternalForce>(&mut self, steps: u64, ext: &E) -> Result<(), DemError> {
+        if steps == 0 {
+            return Ok(());
+        }
+        // One hop into the pool for the whole run: nested parallel loops then run on its
+        // threads without a hand-off per kernel.
+        match self.pool.clone() {
+            Some(pool) => pool.install(|| self.run_inner(steps, ext)),
+            None => self.run_inner(steps, ext),
+        }
+    }
+
+    fn run_inner<E: ExternalForce>(&mut self, steps: u64, ext: &E) -> Result<(), DemError> {
+        if !self.forces_valid {
+            self.prepare(ext);
+        }
+        let mut res = self.pass::<E, false, false, true>(ext);
+        for s in 0..steps {
+            if self.rebuild_due(res.disp2) {
+                self.rebuild();
+            }
+            let more = s + 1 < steps;
+            let r = if more {
+                self.pass::<E, true, true, true>(ext)
+            } else {
+                self.pass::<E, true, true, false>(ext)
+            };
+            self.max_overlap = r.max_overlap;
+            self.contacts = r.contacts;
+            self.step += 1;
+            self.time += self.dt;
+            if r.max_overlap > self.stats.run_max_overlap {
+                self.stats.run_max_overlap = r.max_overlap;
+                self.stats.run_max_step = self.step;
+            }
+            if !r.finite || !res.finite {
+                self.forces_valid = false;
+                return Err(self.non_finite_error());
+            }
+            if r.max_overlap > self.params.overlap_limit {
+                return Err(DemError::Overlap {
+                    overlap: r.max_overlap,
+                    limit: self.params.overlap_limit,
+                    step: self.step,
+                });
+            }
+            res = r;
+        }
+        Ok(())
+    }
+
+    fn non_finite_error(&self) -> DemError {
+        let g = &self.grains;
+        for i in 0..g.len() {
+            if !(g.pos[i].is_finite() && g.vel[i].is_finite() && g.spin[i].is_finite()) {
+                return DemError::NonFinite {
+                    grain: g.id[i],
+                    step: self.step,
+                    what: if g.pos[i].is_finite() {
+                        "velocity"
+                    } else {
+                        "position"
+                    },
+                };
+            }
+        }
+        DemError::NonFinite {
+            grain: u32::MAX,
+            step: self.step,
+            what: "state",
+        }
+    }
+}

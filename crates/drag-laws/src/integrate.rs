@@ -1,0 +1,294 @@
+//! Drag integrated **together with the other forces** over a time step.
+//!
+//! Over one DEM step a grain obeys
+//!
+//! dv/dt = a + A(u − v),
+//!
+//! with `a` the acceleration by every other force (contacts, gravity with buoyancy) held
+//! constant over the step, `u` the fluid velocity at the grain held fixed, and
+//! A(y) = y φ(|y|) the drag acceleration at the relative velocity y = u − v (φ(w) = a(w)/w, with
+//! a(w) = |F|/m the drag acceleration magnitude). Writing the relative velocity
+//! y(t) = u − v(t), the step solves
+//!
+//! dy/dt = −a − A(y).
+//!
+//! [`drag_step`] returns the drag's share of the velocity change, v(dt) − v(0) − a dt, and of
+//! the step-averaged velocity, (1/dt)∫v dt − v(0) − a dt/2: a DEM integrator adds `a dt` and
+//! `a dt/2` itself and drifts with the averaged velocity.
+//!
+//! **Method.** One exponential Rosenbrock–Euler step (Hochbruck, Ostermann & Schweitzer 2009)
+//! linearised at the step's start: with J = ∂A/∂y = φ I + φ′ w n nᵀ (n = y/|y|), the drag
+//! relaxes the component of F = −a − A(y₀) along n at the rate λ∥ = da/dw and the
+//! perpendicular one at λ⊥ = φ, so that
+//!
+//! y(t) ≈ y₀ + t [φ₁(−λ∥t) F∥ + φ₁(−λ⊥t) F⊥],  φ₁(z) = (eᶻ − 1)/z,
+//!
+//! and the mean over the step uses φ₂(z) = (eᶻ − 1 − z)/z². This is
+//!
+//! * **exact for linear (Stokes) drag** for any dt/τ_p, with any constant `a`;
+//! * **exact at equilibrium**: if `a` balances the drag (a held grain, a grain at its
+//!   terminal velocity) nothing changes and the drag impulse is exactly F dt;
+//! * second order in the nonlinearity of a(w) otherwise.
+//!
+//! When x = dt max(λ∥, λ⊥) is below [`FAST_PATH_X`] (every grain of a saltation run: x ~ 10⁻⁵)
+//! the φ functions are evaluated by their series (truncation < 10⁻¹⁸ relative) and the step is
+//! one evaluation of the law. Above it (stiff, viscous conditions), the step is cut
+//! adaptively: each piece is checked against two half pieces (step doubling), accepted when
+//! their difference is below [`ADAPTIVE_TOLERANCE`] relative to |y| + |a| h, and improved by
+//! Richardson extrapolation (third order). Measured against adaptive Radau solutions of the
+//! settling problem from rest, the adaptive path stays within ~10⁻⁷ relative for
+//! dt/τ_p = 0.01…10 and every law (`tests/integrate.rs`).
+
+use glam::DVec2;
+
+use crate::DragLaw;
+
+/// Below this x = dt · max(λ∥, λ⊥) a step uses the series of the φ functions in one
+/// evaluation (the ERE error is then O(x³) of the drag's own change: < 10⁻⁹ relative even for
+/// a grain starting from rest, and ~10⁻¹⁶ for the grains of a saltation run).
+pub const FAST_PATH_X: f64 = 1e-3;
+
+/// Local tolerance of the adaptive path, relative to |y| + |a| h.
+pub const ADAPTIVE_TOLERANCE: f64 = 1e-8;
+
+/// Constants of a drag law for one grain in one fluid, computed once per grain by
+/// [`DragLaw::grain_constants`] so that [`DragLaw::rates`] needs no divisions, square roots of
+/// constants or exponentials per step. Their meaning belongs to the law.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct GrainConstants(pub [f64; 4]);
+
+/// Drag rates at a relative speed w: the drag acceleration per unit relative speed
+/// φ = a(w)/w (the rate across the relative velocity) and the slope λ = da/dw (the rate along
+/// it), both ≥ 0, in 1/time.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DragRates {
+    /// φ = a(w)/w.
+    pub phi: f64,
+    /// λ∥ = da/dw.
+    pub slope: f64,
+}
+
+/// The drag's share of one step (see the module documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DragStep {
+    /// v(dt) − v(0) − a dt: the velocity change by drag over the step (the grain's drag
+    /// impulse per unit mass; the fluid receives exactly minus this momentum).
+    pub dv: DVec2,
+    /// (1/dt)∫₀^dt v dt′ − v(0) − a dt/2: the drag's share of the step-averaged velocity.
+    pub dv_mean: DVec2,
+}
+
+/// e₁(x) = φ₁(−x) − 1 and e₂(x) = φ₂(−x) − ½ by their series, five terms each (for
+/// x < [`FAST_PATH_X`] the truncation is below x⁵/2520 < 10⁻¹⁸ relative).
+#[inline(always)]
+fn e12_series(x: f64) -> (f64, f64) {
+    let e1 = -x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x * (1.0 / 120.0 - x / 720.0))));
+    let e2 =
+        -x * (1.0 / 6.0 - x * (1.0 / 24.0 - x * (1.0 / 120.0 - x * (1.0 / 720.0 - x / 5040.0))));
+    (e1, e2)
+}
+
+/// e₁(x), e₂(x) for any x ≥ 0, accurate to a few ulps (series below 0.05, closed forms above).
+fn e12(x: f64) -> (f64, f64) {
+    if x < 0.05 {
+        // eight terms: truncation x⁸/8! relative < 10⁻¹⁵
+        let mut e1 = 0.0;
+        let mut e2 = 0.0;
+        // Σ_{k≥1} (−x)^k/(k+1)!  and  Σ_{k≥1} (−x)^k/(k+2)!
+        let mut p = 1.0;
+        let mut f1 = 1.0; // (k+1)!
+        let mut f2 = 2.0; // (k+2)!
+        for k in 1..=8 {
+            p *= -x;
+            f1 *= (k + 1) as f64;
+            f2 *= (k + 2) as f64;
+            e1 += p / f1;
+            e2 += p / f2;
+        }
+        (e1, e2)
+    } else {
+        let em1 = (-x).exp_m1(); // e^{−x} − 1
+        let phi1 = -em1 / x;
+        let phi2 = (em1 + x) / (x * x);
+        (phi1 - 1.0, phi2 - 0.5)
+    }
+}
+
+/// One exponential Rosenbrock–Euler step with the given φ-function values.
+#[inline(always)]
+fn ere(
+    y0: DVec2,
+    w2: f64,
+    a: DVec2,
+    r: DragRates,
+    t: f64,
+    par: (f64, f64),
+    perp: (f64, f64),
+) -> DragStep {
+    let f = -a - r.phi * y0;
+    // component of F along y₀ (none when y₀ = 0: the Jacobian is then isotropic, φ I)
+    let f_par = if w2 > 0.0 {
+        y0 * (f.dot(y0) / w2)
+    } else {
+        DVec2::ZERO
+    };
+    let py = r.phi * y0;
+    let (e1p, e2p) = par;
+    let (e1o, e2o) = perp;
+    DragStep {
+        dv: t * (e1o * a + (1.0 + e1o) * py - (e1p - e1o) * f_par),
+        dv_mean: t * (e2o * a + (0.5 + e2o) * py - (e2p - e2o) * f_par),
+    }
+}
+
+/// The drag's share of one step of dv/dt = a + A(u − v) in a uniform fluid, from relative
+/// velocity `y0` = u − v(0) with constant `a`, over `dt` (see the module documentation), for
+/// a grain with constants `c` of `law`.
+#[inline(always)]
+pub fn drag_step<L: DragLaw + ?Sized>(
+    law: &L,
+    c: &GrainConstants,
+    y0: DVec2,
+    a: DVec2,
+    dt: f64,
+) -> DragStep {
+    drag_step_in_profile(law, c, -y0, a, dt, 0.0, |_| 0.0)
+}
+
+/// The drag's share of one step for a grain with velocity `v0` at height z₀ in a fluid whose
+/// velocity varies with height: `u_mid` is the fluid velocity at the predicted mid-step
+/// height z₀ + v_z dt/2 and `profile(ζ)` the fluid velocity at z₀ + ζ.
+///
+/// The fast path holds `u_mid` over the step (second order in dt for a grain crossing a shear
+/// flow). The adaptive path follows the grain through the profile: every piece takes the fluid
+/// velocity at its own predicted mid-height, and the step-doubling error estimate and
+/// extrapolation then account for the shear too, so that a grain falling through a shear flow
+/// at dt/τ_p ≫ 1 keeps its lag behind the fluid.
+#[inline(always)]
+pub fn drag_step_in_profile<L: DragLaw + ?Sized, P: Fn(f64) -> f64>(
+    law: &L,
+    c: &GrainConstants,
+    v0: DVec2,
+    a: DVec2,
+    dt: f64,
+    u_mid: f64,
+    profile: P,
+) -> DragStep {
+    let y0 = DVec2::new(u_mid - v0.x, -v0.y);
+    let w2 = y0.length_squared();
+    let r = law.rates(w2.sqrt(), c);
+    let xp = r.slope * dt;
+    let xo = r.phi * dt;
+    if xp.max(xo) < FAST_PATH_X {
+        ere(y0, w2, a, r, dt, e12_series(xp), e12_series(xo))
+    } else {
+        adaptive(law, c, v0, a, dt, &profile)
+    }
+}
+
+/// One ERE step with exact φ functions (any x).
+fn ere_exact<L: DragLaw + ?Sized>(
+    law: &L,
+    c: &GrainConstants,
+    y0: DVec2,
+    a: DVec2,
+    t: f64,
+) -> DragStep {
+    let w2 = y0.length_squared();
+    let r = law.rates(w2.sqrt(), c);
+    ere(y0, w2, a, r, t, e12(r.slope * t), e12(r.phi * t))
+}
+
+/// The adaptive path: step doubling with Richardson extrapolation (see the module docs), on
+/// the grain's velocity v and height offset ζ, the fluid velocity taken from `profile(ζ)`.
+#[cold]
+#[inline(never)]
+fn adaptive<L: DragLaw + ?Sized>(
+    law: &L,
+    c: &GrainConstants,
+    v0: DVec2,
+    a: DVec2,
+    t: f64,
+    profile: &dyn Fn(f64) -> f64,
+) -> DragStep {
+    const MAX_PIECES: usize = 100_000;
+    // relative velocity with the fluid velocity at the piece's predicted mid-height
+    // ζ + v_z h/2 (second order in the piece length, as the fast path)
+    let rel = |v: DVec2, zeta: f64, h: f64| DVec2::new(profile(zeta + 0.5 * h * v.y) - v.x, -v.y);
+    let mut done = 0.0;
+    let mut h = t;
+    let mut v = v0;
+    let mut zeta = 0.0;
+    let mut dv = DVec2::ZERO; // drag share of v − v(0) so far
+    let mut mean = DVec2::ZERO; // Σ h_k (dv before piece k + the piece's own mean share)
+    let mut pieces = 0;
+    while done < t {
+        h = h.min(t - done);
+        let y = rel(v, zeta, h);
+        let full = ere_exact(law, c, y, a, h);
+        let first = ere_exact(law, c, rel(v, zeta, 0.5 * h), a, 0.5 * h);
+        let v_mid = v + a * (0.5 * h) + first.dv;
+        let zeta_mid = zeta + 0.5 * h * (v + a * (0.25 * h) + first.dv_mean).y;
+        let second = ere_exact(law, c, rel(v_mid, zeta_mid, 0.5 * h), a, 0.5 * h);
+        let dv2 = first.dv + second.dv;
+        let mean2 = 0.5 * (first.dv_mean + first.dv + second.dv_mean);
+        let err = (dv2 - full.dv).length() / 3.0;
+        let scale = y.length() + a.length() * h + f64::MIN_POSITIVE;
+        pieces += 1;
+        let out_of_pieces = pieces >= MAX_PIECES;
+        if err <= ADAPTIVE_TOLERANCE * scale || out_of_pieces || h <= t * 1e-12 {
+            let dv_piece = dv2 + (dv2 - full.dv) / 3.0;
+            let mean_piece = mean2 + (mean2 - full.dv_mean) / 3.0;
+            mean += h * (dv + mean_piece);
+            zeta += h * (v + a * (0.5 * h) + mean_piece).y;
+            v += a * h + dv_piece;
+            dv += dv_piece;
+            done += h;
+            let grow = if err > 0.0 {
+                0.9 * (ADAPTIVE_TOLERANCE * scale / err).cbrt()
+            } else {
+                4.0
+            };
+            h *= grow.clamp(0.2, 4.0);
+            if out_of_pieces {
+                // finish in one piece (ERE is stable for any step)
+                let rest = t - done;
+                if rest > 0.0 {
+                    let p = ere_exact(law, c, rel(v, zeta, rest), a, rest);
+                    mean += rest * (dv + p.dv_mean);
+                    dv += p.dv;
+                }
+                break;
+            }
+        } else {
+            h *= (0.9 * (ADAPTIVE_TOLERANCE * scale / err).cbrt()).clamp(0.1, 0.9);
+        }
+    }
+    DragStep {
+        dv,
+        dv_mean: mean / t,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn phi_series_match_closed_forms() {
+        for x in [1e-6, 1e-4, 9e-4, 0.01, 0.049, 0.051, 0.5, 3.0, 40.0] {
+            let (e1, e2) = e12(x);
+            let phi1 = -(-x).exp_m1() / x;
+            let phi2 = ((-x).exp_m1() + x) / (x * x);
+            // closed forms lose digits at small x; compare with tolerances that allow it
+            let tol = 1e-15 / x.min(1.0);
+            assert!((e1 + 1.0 - phi1).abs() < tol, "x = {x}");
+            assert!((e2 + 0.5 - phi2).abs() < tol * 10.0, "x = {x}");
+            if x < FAST_PATH_X {
+                let (s1, s2) = e12_series(x);
+                assert!((s1 - e1).abs() <= 4.0 * f64::EPSILON * e1.abs());
+                assert!((s2 - e2).abs() <= 4.0 * f64::EPSILON * e2.abs());
+            }
+        }
+    }
+}

@@ -1,0 +1,338 @@
+//! The drag integrated together with the other forces (`saltus_drag_laws::integrate`):
+//! settling from rest against the closed-form solution of dw/dt = g̃ − a(w), the exact
+//! equilibrium of a held grain, exactness for Stokes drag, agreement with the exact pure
+//! relaxation, and the exchanged impulse. Issue 9 §1: each for dt/τ_p ∈ {0.01, 0.1, 1, 10} and
+//! each drag law.
+//!
+//! Reference for settling: separating variables, t(w) = ∫₀^w dw′/(g̃ − a(w′)) (a = |F|/m), and
+//! z(w) = ∫₀^w w′ dw′/(g̃ − a(w′)). With w = w_s(1 − e^{−σ}) both integrands are smooth in σ
+//! (the logarithmic divergence at the terminal speed w_s is absorbed), so Gauss–Legendre
+//! quadrature gives t(σ) and z(σ) to ~10⁻¹⁴; w at a given time follows by Newton in σ.
+
+use glam::DVec2;
+use proptest::prelude::*;
+use saltus_drag_laws::{
+    DragLaw, Fluid, Grain, PaperForm, RarefiedKnudsen, Spherical, StokesOnly, drag_step,
+};
+
+/// Internal units d = ρp = g̃ = 1: ρf = 1/s, ν = √s/Ga.
+fn fluid(s: f64, ga: f64) -> Fluid {
+    Fluid {
+        density: 1.0 / s,
+        viscosity: s.sqrt() / ga,
+    }
+}
+
+const GRAIN: Grain = Grain {
+    diameter: 1.0,
+    density: 1.0,
+};
+
+fn accel<L: DragLaw>(law: &L, f: Fluid, w: f64) -> f64 {
+    law.force_magnitude(w, f, GRAIN.diameter) / GRAIN.mass()
+}
+
+/// 16-point Gauss–Legendre nodes and weights on [−1, 1].
+const GL: [(f64, f64); 8] = [
+    (0.0950125098376374, 0.1894506104550685),
+    (0.2816035507792589, 0.1826034150449236),
+    (0.4580167776572274, 0.1691565193950025),
+    (0.6178762444026438, 0.1495959888165767),
+    (0.7554044083550030, 0.1246289712555339),
+    (0.8656312023878318, 0.0951585116824928),
+    (0.9445750230732326, 0.0622535239386479),
+    (0.9894009349916499, 0.0271524594117541),
+];
+
+fn gauss(f: &dyn Fn(f64) -> f64, a: f64, b: f64) -> f64 {
+    let (m, h) = (0.5 * (a + b), 0.5 * (b - a));
+    GL.iter()
+        .map(|&(x, w)| w * (f(m - h * x) + f(m + h * x)))
+        .sum::<f64>()
+        * h
+}
+
+/// Settling from rest: (w(t), z(t)) of the exact solution, z the distance fallen, from a
+/// table of t(σ), z(σ) at σ = 0, 0.02, 0.04, … built by 16-point Gauss–Legendre per interval
+/// (truncation ≪ 10⁻¹³ on these smooth integrands), inverted by Newton within an interval.
+struct Settling<'a, L: DragLaw> {
+    law: &'a L,
+    f: Fluid,
+    ws: f64,
+    table: Vec<(f64, f64, f64)>,
+}
+
+const DSIGMA: f64 = 0.02;
+
+impl<'a, L: DragLaw> Settling<'a, L> {
+    fn new(law: &'a L, f: Fluid, ws: f64) -> Self {
+        let mut s = Settling {
+            law,
+            f,
+            ws,
+            table: vec![(0.0, 0.0, 0.0)],
+        };
+        for i in 0..2000 {
+            let (a, b) = (i as f64 * DSIGMA, (i + 1) as f64 * DSIGMA);
+            let (_, t, z) = s.table[i];
+            let dt = gauss(&|x| s.dt_dsigma(x), a, b);
+            let dz = gauss(&|x| s.w(x) * s.dt_dsigma(x), a, b);
+            s.table.push((b, t + dt, z + dz));
+        }
+        s
+    }
+    fn w(&self, sg: f64) -> f64 {
+        self.ws * (-(-sg).exp_m1())
+    }
+    fn dt_dsigma(&self, sg: f64) -> f64 {
+        self.ws * (-sg).exp() / (1.0 - accel(self.law, self.f, self.w(sg)))
+    }
+    /// (w, z) at time t.
+    fn solve(&self, t: f64) -> (f64, f64) {
+        let i = self.table.partition_point(|r| r.1 <= t).saturating_sub(1);
+        if i + 1 >= self.table.len() {
+            // σ = 40: w = w_s to 4e-18 relative; from here the grain falls at w_s
+            let (_, t_end, z_end) = self.table[i];
+            return (self.ws, z_end + self.ws * (t - t_end));
+        }
+        let (s0, t0, z0) = self.table[i];
+        let mut sg = s0 + DSIGMA * (t - t0) / (self.table[i + 1].1 - t0);
+        for _ in 0..30 {
+            let ti = t0 + gauss(&|x| self.dt_dsigma(x), s0, sg);
+            let step = (t - ti) / self.dt_dsigma(sg);
+            sg += step;
+            if step.abs() < 1e-15 {
+                break;
+            }
+        }
+        let z = z0 + gauss(&|x| self.w(x) * self.dt_dsigma(x), s0, sg);
+        (self.w(sg), z)
+    }
+}
+
+/// The laws of the issue: the seed's standard law, its drag-law experiments (Re_c = 6, 96 with
+/// C_d∞ = 0), Stokes only, and the Knudsen-corrected law at Kn = 1.
+fn laws() -> Vec<(&'static str, PaperForm)> {
+    vec![
+        ("Spherical(24, 0.5)", Spherical::default().form()),
+        (
+            "Spherical(6, 0)",
+            Spherical {
+                re_c: 6.0,
+                cd_inf: 0.0,
+            }
+            .form(),
+        ),
+        (
+            "Spherical(96, 0)",
+            Spherical {
+                re_c: 96.0,
+                cd_inf: 0.0,
+            }
+            .form(),
+        ),
+        ("StokesOnly(24)", StokesOnly::default().form()),
+        (
+            "RarefiedKnudsen(Kn = 1)",
+            RarefiedKnudsen::new(1.0, 0.5).form(1.0),
+        ),
+    ]
+}
+
+/// Settling from rest under g̃ = 1 with dt = x τ_p, τ_p = w_s/g̃ the response time at the
+/// terminal speed: velocity and distance fallen at every step over the first 10 τ_p (at least
+/// 6 steps) within 1e-3 of the exact solution, relative to the exact value at that time, and
+/// the terminal speed after 40 τ_p within 1e-9 of the law's closed form.
+fn check_settling(s: f64, ga: f64) {
+    let f = fluid(s, ga);
+    for (name, law) in laws() {
+        let ws = law.settling_velocity(f, GRAIN, 1.0);
+        let exact = Settling::new(&law, f, ws);
+        let c = law.grain_constants(f, GRAIN);
+        let tau = ws; // w_s/g̃
+        for x in [0.01, 0.1, 1.0, 10.0] {
+            let dt = x * tau;
+            let steps = ((10.0 / x).ceil() as usize).max(6);
+            let (mut v, mut z) = (DVec2::ZERO, 0.0);
+            let a = DVec2::new(0.0, -1.0);
+            let mut worst = (0.0f64, 0.0f64);
+            for k in 1..=steps {
+                let y0 = -v; // fluid at rest
+                let st = drag_step(&law, &c, y0, a, dt);
+                let v_mean = v + 0.5 * dt * a + st.dv_mean;
+                v += dt * a + st.dv;
+                z += -v_mean.y * dt;
+                // check a spread of times (every step early on, then every few)
+                if k <= 20 || k % (steps / 20).max(1) == 0 || k == steps {
+                    let (w_ex, z_ex) = exact.solve(k as f64 * dt);
+                    let ew = (-v.y - w_ex).abs() / w_ex;
+                    let ez = (z - z_ex).abs() / z_ex;
+                    worst = (worst.0.max(ew), worst.1.max(ez));
+                    assert!(v.x == 0.0, "{name}: settling stays vertical");
+                }
+            }
+            assert!(
+                worst.0 < 1e-3 && worst.1 < 1e-3,
+                "{name}, s = {s}, Ga = {ga}, dt/tau_p = {x}: worst relative error of w {:.2e}, of z {:.2e}",
+                worst.0,
+                worst.1
+            );
+            // terminal speed
+            for _ in 0..((40.0 / x).ceil() as usize) {
+                let st = drag_step(&law, &c, -v, a, dt);
+                v += dt * a + st.dv;
+            }
+            let et = (-v.y - ws).abs() / ws;
+            assert!(
+                et < 1e-9,
+                "{name}, dt/tau_p = {x}: terminal speed off by {et:.2e}"
+            );
+            eprintln!(
+                "settling {name:24} s = {s:<5} Ga = {ga:<4} dt/tau_p = {x:<5}: max rel. error w {:.1e}, z {:.1e}, terminal {et:.1e}",
+                worst.0, worst.1
+            );
+        }
+    }
+}
+
+/// Viscous condition (Re_p ≪ 1 at the terminal speed: all laws nearly Stokes).
+#[test]
+fn settling_from_rest_viscous() {
+    check_settling(2.65, 0.1);
+}
+
+/// Inertial condition (Re_p ≈ 10 for the standard law: strongly nonlinear drag), where a
+/// scheme linearised only at the step's start would fail at dt/τ_p ≥ 0.1.
+#[test]
+fn settling_from_rest_nonlinear() {
+    check_settling(2.65, 20.0);
+    check_settling(2000.0, 10.0);
+}
+
+/// Stokes drag is linear: the step is exact for any dt and any constant other force
+/// (the closed form v(t) = v∞ + (v0 − v∞)e^{−t/τ}, v∞ = u + aτ).
+#[test]
+fn stokes_drag_is_exact_for_any_step() {
+    let law = StokesOnly::default();
+    let f = fluid(2.65, 0.1);
+    let c = law.grain_constants(f, GRAIN);
+    let tau = 1.0 / c.0[0];
+    for x in [1e-4, 0.01, 0.1, 1.0, 10.0, 100.0] {
+        let dt = x * tau;
+        let u = DVec2::new(0.7, 0.0);
+        let v0 = DVec2::new(-0.3, 0.4);
+        let a = DVec2::new(0.2, -1.0);
+        let st = drag_step(&law, &c, u - v0, a, dt);
+        let vinf = u + a * tau;
+        let exact = vinf + (v0 - vinf) * (-x).exp();
+        let got = v0 + a * dt + st.dv;
+        assert!(
+            (got - exact).length() < 1e-13 * vinf.length(),
+            "x = {x}: {got} vs {exact}"
+        );
+        // mean: v∞ + (v0 − v∞)(1 − e^{−x})/x
+        let mean_exact = vinf + (v0 - vinf) * (-(-x).exp_m1() / x);
+        let mean = v0 + 0.5 * dt * a + st.dv_mean;
+        assert!(
+            (mean - mean_exact).length() < 1e-13 * vinf.length(),
+            "x = {x}: mean"
+        );
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+
+    /// A grain held against the drag (a contact or a constraint supplies a = −A(u − v)) does
+    /// not move, and its drag impulse per step is exactly F dt, for any dt/τ_p (the old
+    /// kick–relax–drift splitting gave (1 − e^{−x})/x of it).
+    #[test]
+    fn held_grain_receives_exactly_f_dt(
+        ls in 0.3f64..7.0, lga in -1.0f64..2.0, lx in -2.0f64..1.0,
+        ux in -50.0f64..50.0, uz in -5.0f64..5.0, which in 0usize..5,
+    ) {
+        let f = fluid(10f64.powf(ls), 10f64.powf(lga));
+        let (_, law) = laws()[which];
+        let c = law.grain_constants(f, GRAIN);
+        let y = DVec2::new(ux, uz);
+        let drag = law.force(y, f, 1.0) / GRAIN.mass();
+        let tau = law.response_time(y.length(), f, GRAIN);
+        let dt = 10f64.powf(lx) * tau;
+        let st = drag_step(&law, &c, y, -drag, dt);
+        prop_assert!((st.dv - drag * dt).length() <= 1e-12 * (drag * dt).length() + 1e-300);
+        prop_assert!((st.dv_mean - 0.5 * drag * dt).length() <= 1e-12 * (drag * dt).length() + 1e-300);
+    }
+
+    /// Without other forces the step is the drag's own relaxation, which the laws know exactly
+    /// (`DragLaw::relax`): they agree to 1e-7 relative of the relative speed, for any dt.
+    #[test]
+    fn free_relaxation_agrees_with_the_exact_solution(
+        ls in 0.3f64..7.0, lga in -1.0f64..2.0, lx in -4.0f64..1.5,
+        ux in -50.0f64..50.0, uz in -5.0f64..5.0, which in 0usize..5,
+    ) {
+        let f = fluid(10f64.powf(ls), 10f64.powf(lga));
+        let (_, law) = laws()[which];
+        let c = law.grain_constants(f, GRAIN);
+        let y = DVec2::new(ux, uz);
+        prop_assume!(y.length() > 1e-6);
+        let tau = law.response_time(y.length(), f, GRAIN);
+        let dt = 10f64.powf(lx) * tau;
+        let st = drag_step(&law, &c, y, DVec2::ZERO, dt);
+        let y1 = y - st.dv; // u fixed: Δy = −Δv
+        let exact = law.relax(y, f, GRAIN, dt);
+        prop_assert!((y1 - exact).length() <= 1e-7 * y.length(), "{} vs {}", y1, exact);
+    }
+
+    /// The drag rates of the seed's laws from their per-grain constants equal the force law:
+    /// φ = |F|/(m w) and λ∥ = d|F|/dw / m.
+    #[test]
+    fn rates_match_the_force_law(
+        ls in 0.3f64..7.0, lga in -1.0f64..2.0, lw in -6.0f64..3.0, dp in 0.8f64..1.2, which in 0usize..5,
+    ) {
+        let f = fluid(10f64.powf(ls), 10f64.powf(lga));
+        let (_, law) = laws()[which];
+        let g = Grain { diameter: dp, density: 1.0 };
+        let w = 10f64.powf(lw);
+        let r = law.rates(w, &law.grain_constants(f, g));
+        let phi = law.force_magnitude(w, f, dp) / (w * g.mass());
+        let slope = law.force_derivative(w, f, dp) / g.mass();
+        prop_assert!((r.phi - phi).abs() <= 1e-12 * phi);
+        prop_assert!((r.slope - slope).abs() <= 1e-12 * slope);
+    }
+}
+
+/// A user law without per-grain constants (the default `rates`, from the force law) integrates
+/// like the seed's law it reproduces.
+#[test]
+fn default_rates_of_a_plain_law_agree() {
+    #[derive(Debug)]
+    struct Plain(PaperForm);
+    impl DragLaw for Plain {
+        fn name(&self) -> &'static str {
+            "plain"
+        }
+        fn drag_coefficient(&self, re_p: f64, _d: f64) -> f64 {
+            self.0.cd(re_p)
+        }
+    }
+    let f = fluid(2000.0, 10.0);
+    let law = Spherical::default().form();
+    let plain = Plain(law);
+    let (c1, c2) = (
+        law.grain_constants(f, GRAIN),
+        plain.grain_constants(f, GRAIN),
+    );
+    for w in [1e-4, 0.1, 3.0, 30.0] {
+        let (a, b) = (law.rates(w, &c1), plain.rates(w, &c2));
+        assert!((a.phi - b.phi).abs() < 1e-12 * a.phi, "phi at {w}");
+        assert!((a.slope - b.slope).abs() < 1e-5 * a.slope, "slope at {w}");
+    }
+    let y = DVec2::new(12.0, -1.0);
+    let a = DVec2::new(0.0, -1.0);
+    let dt = 1e-3;
+    let (s1, s2) = (
+        drag_step(&law, &c1, y, a, dt),
+        drag_step(&plain, &c2, y, a, dt),
+    );
+    assert!((s1.dv - s2.dv).length() < 1e-6 * s1.dv.length());
+}
