@@ -33,9 +33,13 @@ pub struct NeighborList<M: ContactModel> {
     pub hist: Vec<M::History>,
     /// Peak overlap of each pair's current contact episode (0 when not in contact):
     /// diagnostics, carried like the history.
-    pub peak: Vec<f64>,
+    pub peak: Vec<f32>,
     /// Normal approach speed at the first touch of each pair's current episode.
-    pub approach: Vec<f64>,
+    pub approach: Vec<f32>,
+    /// The second grain with its shift packed into one word (derived in [`finalize`]):
+    /// bits 0–29 the index, bits 30–31 the shift code (0: none, 1: +L, 2: −L). The kernels
+    /// stream 4 bytes per pair instead of 9.
+    pub jp: Vec<u32>,
     /// CSR over the first grain: pairs of grain i as first are `first[i]..first[i+1]`.
     pub first: Vec<u32>,
     /// Number of builds so far.
@@ -52,6 +56,7 @@ impl<M: ContactModel> Default for NeighborList<M> {
             hist: Vec::new(),
             peak: Vec::new(),
             approach: Vec::new(),
+            jp: Vec::new(),
             first: vec![0],
             builds: 0,
         }
@@ -78,6 +83,32 @@ pub struct ListGeometry {
     pub skin: f64,
     /// Largest radius.
     pub max_radius: f64,
+}
+
+/// Largest number of grains the packed pair format holds (2³⁰).
+pub const MAX_GRAINS: usize = 1 << 30;
+
+/// Packs a second grain and its shift (see [`NeighborList::jp`]).
+#[inline]
+pub fn pack_j(j: u32, shift: i8) -> u32 {
+    let code = match shift {
+        1 => 1u32,
+        -1 => 2,
+        _ => 0,
+    };
+    j | (code << 30)
+}
+
+/// The index of a packed second grain.
+#[inline(always)]
+pub fn packed_index(p: u32) -> usize {
+    (p & (MAX_GRAINS as u32 - 1)) as usize
+}
+
+/// The shift code of a packed second grain (index into [0, L, −L]).
+#[inline(always)]
+pub fn packed_shift(p: u32) -> usize {
+    (p >> 30) as usize
 }
 
 /// Wraps x into [0, L).
@@ -249,6 +280,7 @@ pub fn build<M: ContactModel>(
         hist: Vec::with_capacity(total),
         peak: Vec::with_capacity(total),
         approach: Vec::with_capacity(total),
+        jp: Vec::new(),
         first: vec![0; n + 1],
         builds: old.map_or(0, |o| o.builds) + 1,
     };
@@ -288,6 +320,12 @@ pub fn finalize<M: ContactModel>(list: &mut NeighborList<M>, model: &M, grains: 
     let n = grains.len();
     list.peak.resize(list.pi.len(), 0.0);
     list.approach.resize(list.pi.len(), 0.0);
+    list.jp = list
+        .pj
+        .iter()
+        .zip(&list.shift)
+        .map(|(&j, &s)| pack_j(j, s))
+        .collect();
     list.pair = list
         .pi
         .par_iter()
@@ -310,7 +348,7 @@ pub fn remap_history<M: ContactModel>(
     old: &NeighborList<M>,
     new_of_old: &[usize],
 ) -> NeighborList<M> {
-    let mut rows: Vec<(u32, u32, M::History, f64, f64)> = (0..old.len())
+    let mut rows: Vec<(u32, u32, M::History, f32, f32)> = (0..old.len())
         .filter(|&k| old.hist[k] != M::History::default() || old.peak[k] != 0.0)
         .map(|k| {
             let a = new_of_old[old.pi[k] as usize] as u32;

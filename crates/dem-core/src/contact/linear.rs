@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::restitution::{linear_contact_duration, linear_damping_ratio};
-use super::{Body, ContactModel, check_range, clamp_symmetric, effective_mass};
+use super::{Body, ContactModel, check_range, clamp_symmetric, effective_mass, select};
 use crate::DemError;
 
 /// Mass of a median grain in internal units (ρp = d = 1): the unit of the stiffness
@@ -219,18 +219,20 @@ impl ContactModel for Linear {
         hist: &mut f64,
         dt: f64,
     ) -> (f64, f64) {
-        let fn_ = (self.k * overlap - p.c_n * vn).max(0.0);
+        // never attractive: a compare-select (no NaN special case: a NaN can only come from a
+        // non-finite position, which the integrator reports)
+        let raw = self.k * overlap - p.c_n * vn;
+        let fn_ = if raw > 0.0 { raw } else { 0.0 };
         let cap = self.mu * fn_;
         let ct = self.ct_ratio * p.c_n;
         if self.spring {
             // Coulomb cap without a data-dependent branch (sliding and sticking alternate
-            // unpredictably across contacts)
+            // unpredictably across contacts): selects, compiled to blends
             let trial_xi = *hist + vt * dt;
             let trial = self.kt * trial_xi + ct * vt;
             let f = clamp_symmetric(trial, cap);
-            // arithmetic blend: LLVM turns an if/else on `sliding` back into a branch
-            let sliding = (trial.abs() > cap) as u8 as f64;
-            *hist = sliding * ((f - ct * vt) * self.inv_kt) + (1.0 - sliding) * trial_xi;
+            let sliding = trial.abs() > cap;
+            *hist = select(sliding, (f - ct * vt) * self.inv_kt, trial_xi);
             (fn_, f)
         } else {
             (fn_, clamp_symmetric(ct * vt, cap))

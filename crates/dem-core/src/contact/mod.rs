@@ -35,6 +35,13 @@ pub trait HistoryState:
     fn write(&self, out: &mut Vec<f64>);
     /// Reads a state from exactly `LEN` values.
     fn read(values: &[f64]) -> Self;
+    /// `self` if `keep`, else the default (a contact that ended forgets its history). The
+    /// kernels call it for every pair of the list, so implementations should be branch-free
+    /// (the default is a plain `if`).
+    #[inline(always)]
+    fn keep_if(self, keep: bool) -> Self {
+        if keep { self } else { Self::default() }
+    }
 }
 
 impl HistoryState for () {
@@ -50,6 +57,10 @@ impl HistoryState for f64 {
     }
     fn read(values: &[f64]) -> Self {
         values[0]
+    }
+    #[inline(always)]
+    fn keep_if(self, keep: bool) -> Self {
+        select(keep, self, 0.0)
     }
 }
 
@@ -77,6 +88,14 @@ impl Body {
 pub fn clamp_symmetric(x: f64, cap: f64) -> f64 {
     let lo = if x < -cap { -cap } else { x };
     if lo > cap { cap } else { lo }
+}
+
+/// `if c { a } else { b }` as a bit select, so that the compiler emits a blend rather than an
+/// unpredictable branch.
+#[inline(always)]
+pub fn select(c: bool, a: f64, b: f64) -> f64 {
+    let mask = (c as u64).wrapping_neg();
+    f64::from_bits((a.to_bits() & mask) | (b.to_bits() & !mask))
 }
 
 /// Effective mass 1/(1/m_i + 1/m_j); infinite for two immobile bodies.

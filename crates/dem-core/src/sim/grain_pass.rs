@@ -19,6 +19,8 @@ pub(crate) struct PassFlags {
 /// One chunk of grains (all slices start at grain `base`).
 pub(crate) struct GrainChunk<'a, M: ContactModel> {
     pub base: usize,
+    /// Grains per chunk.
+    pub chunk: usize,
     pub pos: &'a mut [DVec2],
     pub vel: &'a mut [DVec2],
     pub vel_end: &'a mut [DVec2],
@@ -37,17 +39,14 @@ pub(crate) struct GrainChunk<'a, M: ContactModel> {
     pub wall_pair: &'a [M::Pair],
 }
 
-/// Keeps the two largest values of a stream (`top.0 ≥ top.1`).
+/// Keeps the two largest of a stream of non-negative floats given by their bits
+/// (`top.0 ≥ top.1`). The bit patterns of non-negative floats order like the floats, and
+/// integer min/max are single-cycle selects: the loop-carried chain over the grains stays
+/// short.
 #[inline(always)]
-pub(crate) fn push_top2(top: &mut (f64, f64), x: f64) {
-    let hi = if x > top.0 { x } else { top.0 };
-    let lo = if x > top.0 {
-        top.0
-    } else if x > top.1 {
-        x
-    } else {
-        top.1
-    };
+pub(crate) fn push_top2(top: &mut (u64, u64), x: u64) {
+    let hi = x.max(top.0);
+    let lo = x.min(top.0).max(top.1);
     *top = (hi, lo);
 }
 
@@ -73,20 +72,20 @@ pub(crate) fn grain_chunk<
     ext: &E,
     fl: &PassFlags,
     c: GrainChunk<'_, M>,
-    scratch: &[ChunkScratch<M::History>],
+    scratch: &[ChunkScratch],
 ) -> PassResult {
     let h = 0.5 * fl.dt;
     let dt = fl.dt;
     let mut res = PassResult::EMPTY;
     if FORCES {
         // contributions from pairs owned by other chunks, in fixed source-chunk order
-        let span = c.acc.len();
-        for list in scratch {
-            for e in &list.exports {
-                let l = (e.target as usize).wrapping_sub(c.base);
-                if l < span {
-                    c.acc[l].f += e.f;
-                    c.acc[l].tq += e.tq;
+        let me = c.base / c.chunk;
+        for src in scratch {
+            if let Some(list) = src.exports.get(me) {
+                for e in list {
+                    let a = &mut c.acc[e.target as usize - c.base];
+                    a.f += e.f;
+                    a.tq += e.tq;
                 }
             }
         }
@@ -95,16 +94,25 @@ pub(crate) fn grain_chunk<
     let mut maxd = 0.0f64;
     let mut floor = 0u64;
     let mut top_hits = 0u64;
-    let mut disp = (0.0f64, 0.0f64);
+    let mut disp = (0u64, 0u64);
     for o in 0..c.pos.len() {
         let r = c.radius[o];
         let p = c.pos[o];
         let im = c.inv_mass[o];
         // glued grains (inverse mass 0) are masked instead of skipped: no branch
         let mobile = (im > 0.0) as u8 as f64;
-        // the contact force and torque of the step start (kept from the last pass)
-        let (f_old, t_old) = (c.force[o], c.torque[o]);
-        let (mut fo, mut to) = (f_old, t_old);
+        // the contact force of the step start (kept from the last pass): needed by the drag
+        // path's correction, and by any pass that does not compute forces itself
+        let f_old = if E::DRAG || !FORCES {
+            c.force[o]
+        } else {
+            DVec2::ZERO
+        };
+        let (mut fo, mut to) = if FORCES {
+            (DVec2::ZERO, 0.0)
+        } else {
+            (f_old, c.torque[o])
+        };
         if FORCES {
             let a = c.acc[o];
             let mut f = a.f;
@@ -195,8 +203,7 @@ pub(crate) fn grain_chunk<
                     top_hits += 1;
                 }
             }
-            res.max_v2 = res.max_v2.max(v.length_squared());
-            push_top2(&mut disp, (x - c.x_ref[o]).length_squared());
+            push_top2(&mut disp, (x - c.x_ref[o]).length_squared().to_bits());
         }
         // NaN and ±∞ propagate through this per-grain sum; the flags are OR-ed as integers
         // so no floating-point dependency chain runs across grains

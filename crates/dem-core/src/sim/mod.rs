@@ -51,7 +51,7 @@ pub struct Dem<M: ContactModel> {
     acc: Vec<Acc>,
     /// Per-chunk scratch buffers of the pair kernel, kept between steps (no allocation in
     /// the step loop).
-    scratch: Vec<ChunkScratch<M::History>>,
+    scratch: Vec<ChunkScratch>,
     wall_pair: Vec<M::Pair>,
     wall_hist: Vec<M::History>,
     /// Positions at the last list build.
@@ -70,8 +70,6 @@ pub struct Dem<M: ContactModel> {
 /// Outcome of one pass.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct PassResult {
-    /// Largest squared drift velocity of the pass.
-    pub max_v2: f64,
     pub finite: bool,
     pub max_overlap: f64,
     /// Touching pairs (wall contacts excluded).
@@ -80,8 +78,8 @@ pub(crate) struct PassResult {
     pub floor_contacts: u64,
     /// Reflections at the top.
     pub top_hits: u64,
-    /// The two largest squared displacements since the last list build.
-    pub disp2: (f64, f64),
+    /// The two largest squared displacements since the last list build (as float bits).
+    pub disp2: (u64, u64),
 }
 
 impl PassResult {
@@ -90,7 +88,6 @@ impl PassResult {
         push_top2(&mut disp2, b.disp2.0);
         push_top2(&mut disp2, b.disp2.1);
         PassResult {
-            max_v2: a.max_v2.max(b.max_v2),
             finite: a.finite && b.finite,
             max_overlap: a.max_overlap.max(b.max_overlap),
             contacts: a.contacts + b.contacts,
@@ -100,13 +97,12 @@ impl PassResult {
         }
     }
     pub(crate) const EMPTY: PassResult = PassResult {
-        max_v2: 0.0,
         finite: true,
         max_overlap: 0.0,
         contacts: 0,
         floor_contacts: 0,
         top_hits: 0,
-        disp2: (0.0, 0.0),
+        disp2: (0, 0),
     };
 }
 
@@ -300,11 +296,11 @@ impl<M: ContactModel> Dem<M> {
                 .map(|c| list.first[(c * GRAIN_CHUNK).min(n)] as usize)
                 .collect();
             let mut hist_chunks: Vec<&mut [M::History]> = Vec::with_capacity(nchunks);
-            let mut peak_chunks: Vec<&mut [f64]> = Vec::with_capacity(nchunks);
-            let mut appr_chunks: Vec<&mut [f64]> = Vec::with_capacity(nchunks);
+            let mut peak_chunks: Vec<&mut [f32]> = Vec::with_capacity(nchunks);
+            let mut appr_chunks: Vec<&mut [f32]> = Vec::with_capacity(nchunks);
             let mut rest: &mut [M::History] = &mut list.hist;
-            let mut rest_p: &mut [f64] = &mut list.peak;
-            let mut rest_a: &mut [f64] = &mut list.approach;
+            let mut rest_p: &mut [f32] = &mut list.peak;
+            let mut rest_a: &mut [f32] = &mut list.approach;
             for c in 0..nchunks {
                 let len = bounds[c + 1] - bounds[c];
                 let (head, tail) = std::mem::take(&mut rest).split_at_mut(len);
@@ -324,7 +320,7 @@ impl<M: ContactModel> Dem<M> {
                 radius: &g.radius,
                 inv_mass: &g.inv_mass,
             };
-            let (pi, pj, shift, pair) = (&list.pi, &list.pj, &list.shift, &list.pair);
+            let (pi, jp, pair) = (&list.pi, &list.jp, &list.pair);
             let length = self.params.length;
             self.scratch.resize_with(nchunks, ChunkScratch::default);
             let results: Vec<PassResult> = (
@@ -339,17 +335,19 @@ impl<M: ContactModel> Dem<M> {
                 .enumerate()
                 .map(|(c, (acc, hist, peak, approach, scr))| {
                     let (lo, hi) = (bounds[c], bounds[c + 1]);
+                    let g0 = c * GRAIN_CHUNK;
                     let chunk = PairChunk {
-                        base: c * GRAIN_CHUNK,
+                        base: g0,
                         pi: &pi[lo..hi],
-                        pj: &pj[lo..hi],
-                        shift: &shift[lo..hi],
+                        jp: &jp[lo..hi],
                         pair: &pair[lo..hi],
                         hist,
                         peak,
                         approach,
                         acc,
                         length,
+                        chunk: GRAIN_CHUNK,
+                        chunks: nchunks,
                     };
                     if KICK_END {
                         pair_chunk::<M, true>(model, chunk, &cur, dt, scr)
@@ -403,6 +401,7 @@ impl<M: ContactModel> Dem<M> {
                     let end = base + pos.len();
                     let chunk = GrainChunk {
                         base,
+                        chunk: GRAIN_CHUNK,
                         pos,
                         vel,
                         vel_end,

@@ -5,6 +5,7 @@ use glam::DVec2;
 use super::PassResult;
 use super::stats::Episode;
 use crate::contact::ContactModel;
+use crate::neighbor::{packed_index, packed_shift};
 
 /// Per-grain contact-force accumulator: force and torque.
 #[derive(Debug, Clone, Copy, Default)]
@@ -15,11 +16,14 @@ pub(crate) struct Acc {
 
 /// Reusable buffers of one pair chunk.
 #[derive(Debug, Clone, Default)]
-pub(crate) struct ChunkScratch<H> {
+pub(crate) struct ChunkScratch {
     touching: Vec<u32>,
-    hist: Vec<H>,
-    /// Contributions to grains of other chunks, in pair order.
-    pub exports: Vec<Export>,
+    /// The touching pairs of the last committed pass (chunk-local indices, ascending); `None`
+    /// after a list rebuild or an import, when it is recovered from the episode peaks.
+    prev: Option<Vec<u32>>,
+    /// Contributions to grains of other chunks, in pair order, bucketed by the target's chunk
+    /// (pairs have i < j, so only later chunks receive any).
+    pub exports: Vec<Vec<Export>>,
     /// Contact episodes that ended in this pass.
     pub ended: Vec<Episode>,
 }
@@ -32,6 +36,13 @@ pub(crate) struct Export {
     pub tq: f64,
 }
 
+impl ChunkScratch {
+    /// Drops the last touching set (after the list's indices changed).
+    pub(crate) fn forget_touching(&mut self) {
+        self.prev = None;
+    }
+}
+
 /// The current state, read by the pair kernel.
 pub(crate) struct State<'a> {
     pub pos: &'a [DVec2],
@@ -41,29 +52,38 @@ pub(crate) struct State<'a> {
     pub inv_mass: &'a [f64],
 }
 
-/// The pairs of one grain chunk (first grains in [base, base + acc.len())).
+/// The pairs of one grain chunk (first grains in [base, base + acc.len())); every per-pair
+/// slice covers exactly the chunk's pairs, `first` its grains' CSR offsets (global).
 pub(crate) struct PairChunk<'a, M: ContactModel> {
     pub base: usize,
     pub pi: &'a [u32],
-    pub pj: &'a [u32],
-    pub shift: &'a [i8],
+    /// Packed second grains (index and shift code).
+    pub jp: &'a [u32],
     pub pair: &'a [M::Pair],
     pub hist: &'a mut [M::History],
     /// Peak overlap of the pair's current contact episode (0: not in contact).
-    pub peak: &'a mut [f64],
+    pub peak: &'a mut [f32],
     /// Normal approach speed at the first touch of the current episode.
-    pub approach: &'a mut [f64],
+    pub approach: &'a mut [f32],
     pub acc: &'a mut [Acc],
+    /// Periodic length.
     pub length: f64,
+    /// Grains per chunk (to bucket the exports by target chunk).
+    pub chunk: usize,
+    /// Number of chunks.
+    pub chunks: usize,
 }
 
 /// Pair forces of one chunk, summed into the chunk's accumulators; contributions to grains
 /// of other chunks are exported. Returns (max overlap, contacts) and the exports.
 ///
-/// Three flat sweeps: find the touching pairs (about half of the list with a 0.2 d skin, in
-/// no predictable pattern; pairs whose contact ended are recorded as episodes), compute their
-/// forces, then reset the histories of the others. Summation order is the pair order:
-/// deterministic for a fixed chunk size. `COMMIT` (the end of a step) commits histories and
+/// Two flat passes: a branch-free sweep over the chunk's pairs finds the touching ones (about
+/// half of the list with a 0.2 d skin, in no predictable pattern), then their forces are
+/// computed and their new histories and episode peaks written in place. Pairs that touched
+/// at the last committed pass but no longer do are found by merging the two sorted touching
+/// lists: their histories are reset and their contact episodes recorded, so that no pass over
+/// the whole list's histories is needed. Summation order is the pair order: deterministic for
+/// a fixed chunk size. `COMMIT` (the end of a step) commits histories and
 /// episode diagnostics; without it (a force evaluation only) nothing but the accumulators is
 /// written.
 #[inline(never)]
@@ -72,65 +92,60 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
     c: PairChunk<'_, M>,
     cur: &State<'_>,
     dt: f64,
-    scr: &mut ChunkScratch<M::History>,
+    scr: &mut ChunkScratch,
 ) -> PassResult {
     // All per-grain slices share one length (and all per-pair ones another), so LLVM
     // checks each random index once instead of once per array.
     let ng = cur.pos.len();
     let (pos, vel, spin, radius) = (cur.pos, &cur.vel[..ng], &cur.spin[..ng], &cur.radius[..ng]);
-    let np = c.pi.len();
-    let (pj, shift, pair) = (&c.pj[..np], &c.shift[..np], &c.pair[..np]);
+    let np = c.jp.len();
+    let (jp, pair) = (c.jp, &c.pair[..np]);
     let hist: &mut [M::History] = &mut c.hist[..np];
     let (peak, approach) = (&mut c.peak[..np], &mut c.approach[..np]);
+    let span = c.acc.len();
+    let base = c.base;
+    let shifts = [0.0, c.length, -c.length];
     let touching = &mut scr.touching;
     if touching.len() < np + 1 {
         touching.resize(np + 1, 0);
     }
     scr.ended.clear();
+    // 1. sweep: one flat, branch-free loop over the chunk's pairs (rows of ~3 pairs would
+    // cost a mispredicted loop exit per grain)
+    let pi_all = &c.pi[..np];
     let mut m = 0usize;
-    for (k, ((&i, &j), &shift)) in c.pi.iter().zip(pj).zip(shift).enumerate() {
-        let (i, j) = (i as usize, j as usize);
+    for (k, (&i, &p)) in pi_all.iter().zip(jp).enumerate() {
+        let i = i as usize;
+        let j = packed_index(p);
         let pi = pos[i];
         let pjv = pos[j];
-        let dx = pjv.x - pi.x + shift as f64 * c.length;
+        let dx = pjv.x - pi.x + shifts[packed_shift(p)];
         let dz = pjv.y - pi.y;
         let rsum = radius[i] + radius[j];
-        let touch = dx * dx + dz * dz < rsum * rsum;
-        // branch-free compaction
         touching[m] = k as u32;
-        m += touch as usize;
-        if COMMIT && !touch && peak[k] > 0.0 {
-            // a contact episode ended (rare: a predictable branch)
-            scr.ended.push(Episode {
-                peak: peak[k],
-                approach: approach[k],
-                glued: cur.inv_mass[i] == 0.0 || cur.inv_mass[j] == 0.0,
-            });
-            peak[k] = 0.0;
-            approach[k] = 0.0;
-        }
+        m += (dx * dx + dz * dz < rsum * rsum) as usize;
     }
     let touching = &touching[..m];
+    // 2. forces, in pair order
     for a in c.acc.iter_mut() {
         *a = Acc::default();
     }
-    let base = c.base;
-    let span = c.acc.len();
     let exports = &mut scr.exports;
-    exports.clear();
-    let scratch = &mut scr.hist;
-    if COMMIT && scratch.len() < touching.len() {
-        scratch.resize(touching.len(), M::History::default());
+    exports.resize_with(c.chunks, Vec::new);
+    for e in exports.iter_mut() {
+        e.clear();
     }
     let mut maxd = 0.0f64;
-    for (t, &k) in touching.iter().enumerate() {
+    for &k in touching {
         let k = k as usize;
-        let (i, j) = (c.pi[k] as usize, pj[k] as usize);
+        let i = pi_all[k] as usize;
+        let p = jp[k];
+        let j = packed_index(p);
         let pi = pos[i];
         let pjv = pos[j];
         let ri = radius[i];
         let rj = radius[j];
-        let dx = pjv.x - pi.x + shift[k] as f64 * c.length;
+        let dx = pjv.x - pi.x + shifts[packed_shift(p)];
         let dz = pjv.y - pi.y;
         let dist = (dx * dx + dz * dz).sqrt();
         let inv = 1.0 / dist;
@@ -148,11 +163,11 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
         let mut h = hist[k];
         let (fnm, ft) = model.force(&pair[k], overlap, vn, vt, &mut h, dt);
         if COMMIT {
-            scratch[t] = h;
+            hist[k] = h;
             // episode diagnostics: approach speed at first touch, then the peak overlap
-            let first = peak[k] == 0.0;
-            approach[k] = if first { -vn } else { approach[k] };
-            peak[k] = if overlap > peak[k] { overlap } else { peak[k] };
+            let (pk, ov) = (peak[k], overlap as f32);
+            approach[k] = if pk == 0.0 { -vn as f32 } else { approach[k] };
+            peak[k] = if ov > pk { ov } else { pk };
         }
         // force on i: ft t − fn n with t = (n_z, −n_x); j gets the opposite
         let f = DVec2::new(ft * nz - fnm * nx, -ft * nx - fnm * nz);
@@ -165,21 +180,45 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
             aj.f -= f;
             aj.tq += lj * ft;
         } else {
-            exports.push(Export {
+            exports[(j / c.chunk).min(c.chunks - 1)].push(Export {
                 target: j as u32,
                 f: -f,
                 tq: lj * ft,
             });
         }
-        maxd = maxd.max(overlap);
+        maxd = if overlap > maxd { overlap } else { maxd };
     }
     if COMMIT {
-        for h in hist.iter_mut() {
-            *h = M::History::default();
+        // pairs that touched at the last commit and no longer do: reset their histories and
+        // record their episodes (after a rebuild the last touching set is the pairs with an
+        // open episode, peak > 0)
+        let prev = scr
+            .prev
+            .take()
+            .unwrap_or_else(|| (0..np as u32).filter(|&k| peak[k as usize] > 0.0).collect());
+        let mut b = 0usize;
+        for &k in &prev {
+            while b < touching.len() && touching[b] < k {
+                b += 1;
+            }
+            if b < touching.len() && touching[b] == k {
+                continue;
+            }
+            let ku = k as usize;
+            hist[ku] = M::History::default();
+            scr.ended.push(Episode {
+                peak: peak[ku] as f64,
+                approach: approach[ku] as f64,
+                glued: cur.inv_mass[c.pi[ku] as usize] == 0.0
+                    || cur.inv_mass[packed_index(jp[ku])] == 0.0,
+            });
+            peak[ku] = 0.0;
+            approach[ku] = 0.0;
         }
-        for (&k, h) in touching.iter().zip(scratch.iter()) {
-            hist[k as usize] = *h;
-        }
+        let mut next = prev;
+        next.clear();
+        next.extend_from_slice(touching);
+        scr.prev = Some(next);
     }
     PassResult {
         max_overlap: maxd,

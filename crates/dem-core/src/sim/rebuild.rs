@@ -24,8 +24,8 @@ impl<M: ContactModel> Dem<M> {
     /// Whether the list must be rebuilt before the next force evaluation, given the two
     /// largest squared displacements since the last build.
     #[inline]
-    pub(super) fn rebuild_due(&self, disp2: (f64, f64)) -> bool {
-        disp2.0.sqrt() + disp2.1.sqrt() > self.params.skin
+    pub(super) fn rebuild_due(&self, disp2: (u64, u64)) -> bool {
+        f64::from_bits(disp2.0).sqrt() + f64::from_bits(disp2.1).sqrt() > self.params.skin
     }
 
     /// Wraps positions, optionally re-sorts the grains spatially, and rebuilds the list
@@ -59,5 +59,14 @@ impl<M: ContactModel> Dem<M> {
         let grains = &self.grains;
         self.list = self.install(|| neighbor::build(model, grains, &geo, Some(&carried)));
         self.x_ref.clone_from(&self.grains.pos);
+        self.forget_touching();
+    }
+
+    /// The pair indices changed: the kernels recover the last touching set from the episode
+    /// peaks at their next committed pass.
+    pub(super) fn forget_touching(&mut self) {
+        for s in &mut self.scratch {
+            s.forget_touching();
+        }
     }
 }

@@ -225,8 +225,8 @@ impl<M: ContactModel> Dem<M> {
             history: hist,
             wall_history: wall,
             x_ref: self.x_ref.clone(),
-            peak: self.list.peak.clone(),
-            approach: self.list.approach.clone(),
+            peak: self.list.peak.iter().map(|&v| v as f64).collect(),
+            approach: self.list.approach.iter().map(|&v| v as f64).collect(),
             contact_stats: self.stats.clone(),
             builds: self.list.builds,
             step: self.step,
@@ -271,13 +271,14 @@ impl<M: ContactModel> Dem<M> {
             pi: st.pi,
             pj: st.pj,
             shift: st.shift,
-            peak: st.peak,
-            approach: st.approach,
+            peak: st.peak.iter().map(|&v| v as f32).collect(),
+            approach: st.approach.iter().map(|&v| v as f32).collect(),
             builds: st.builds,
             ..Default::default()
         };
         neighbor::finalize(&mut list, &self.model, &st.grains);
         self.list = list;
+        self.forget_touching();
         self.grains = st.grains;
         self.acc = vec![Default::default(); n];
         self.x_ref = st.x_ref;
