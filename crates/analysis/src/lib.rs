@@ -19,6 +19,20 @@ pub mod plot;
 pub mod stats;
 pub mod vtk;
 
+/// Writes a file atomically and durably ([`saltus_units::fs::write_atomic`]).
+pub(crate) fn write_file(path: &std::path::Path, bytes: &[u8]) -> Result<(), AnalysisError> {
+    saltus_units::fs::write_atomic(path, bytes).map_err(AnalysisError::from)
+}
+
+impl From<saltus_units::fs::WriteError> for AnalysisError {
+    fn from(e: saltus_units::fs::WriteError) -> Self {
+        AnalysisError::Io {
+            path: e.path.display().to_string(),
+            reason: e.reason,
+        }
+    }
+}
+
 /// Errors of the analysis crate.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]

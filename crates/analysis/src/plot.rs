@@ -94,8 +94,8 @@ const COLORS: [RGBColor; 8] = [
     RGBColor(23, 190, 207),
 ];
 
-fn plot_err<E: std::fmt::Debug>(e: E) -> AnalysisError {
-    AnalysisError::Plot(format!("{e:?}"))
+fn plot_err<E: std::fmt::Display>(e: E) -> AnalysisError {
+    AnalysisError::Plot(e.to_string())
 }
 
 impl Figure {
@@ -246,16 +246,54 @@ impl Figure {
 }
 
 /// Saves several charts in a grid with `columns` columns as one PNG (size per panel).
+/// The image is rendered into a temporary file beside `path` and renamed over it once
+/// complete (a reader, or a run killed while drawing, never leaves a truncated PNG).
 pub fn save_panels_png(
     figures: &[Figure],
     columns: usize,
     path: &Path,
     panel: (u32, u32),
 ) -> Result<(), AnalysisError> {
+    // refuse figures without data before touching the file system
+    for f in figures {
+        if f.ranges().is_none() {
+            return Err(AnalysisError::Plot(format!(
+                "figure '{}' has no finite data",
+                f.title
+            )));
+        }
+    }
     let columns = columns.max(1);
     let rows = figures.len().div_ceil(columns);
-    let root = BitMapBackend::new(path, (panel.0 * columns as u32, panel.1 * rows as u32))
-        .into_drawing_area();
+    let size = (panel.0 * columns as u32, panel.1 * rows as u32);
+    let mut failure = None;
+    let written = saltus_units::fs::replace_with(path, |tmp| {
+        // create the file first: an unwritable place gives the OS message, not an encoder's
+        if let Err(e) = std::fs::File::create(tmp) {
+            return Err(e.to_string());
+        }
+        let r = draw_panels(figures, columns, rows, tmp, size);
+        r.map_err(|e| {
+            let text = e.to_string();
+            failure = Some(e);
+            text
+        })
+    });
+    match (written, failure) {
+        (Ok(()), _) => Ok(()),
+        (Err(_), Some(e @ AnalysisError::Plot(_))) => Err(e),
+        (Err(e), _) => Err(e.into()),
+    }
+}
+
+fn draw_panels(
+    figures: &[Figure],
+    columns: usize,
+    rows: usize,
+    file: &Path,
+    size: (u32, u32),
+) -> Result<(), AnalysisError> {
+    let root = BitMapBackend::new(file, size).into_drawing_area();
     root.fill(&WHITE).map_err(plot_err)?;
     let areas = root.split_evenly((rows, columns));
     for (f, a) in figures.iter().zip(areas.iter()) {

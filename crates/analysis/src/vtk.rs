@@ -123,7 +123,7 @@ pub fn write_vtp(path: &Path, s: &Snapshot<'_>) -> Result<(), AnalysisError> {
         t,
         "\n</DataArray></Verts>\n</Piece>\n</PolyData>\n</VTKFile>"
     );
-    std::fs::write(path, t).map_err(|e| io(path, e))
+    crate::write_file(path, t.as_bytes())
 }
 
 /// Writes a `.pvd` collection of (time, file name relative to the `.pvd`) entries.
@@ -138,7 +138,7 @@ pub fn write_pvd(path: &Path, entries: &[(f64, String)]) -> Result<(), AnalysisE
         );
     }
     t.push_str("</Collection>\n</VTKFile>\n");
-    std::fs::write(path, t).map_err(|e| io(path, e))
+    crate::write_file(path, t.as_bytes())
 }
 
 /// Reads the (time, file) entries of a `.pvd` collection written by [`write_pvd`] (so that a

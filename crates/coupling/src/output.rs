@@ -149,8 +149,12 @@ fn io(path: &Path, e: impl std::fmt::Display) -> CouplingError {
     }
 }
 
+/// Every output goes through the shared atomic writer (temporary + fsync + rename).
 fn write(path: &Path, text: &str) -> Result<(), CouplingError> {
-    saltus_dem_core::io::write_atomic(path, text.as_bytes()).map_err(|e| io(path, e))
+    saltus_units::fs::write_atomic(path, text.as_bytes()).map_err(|e| CouplingError::Io {
+        path: e.path.display().to_string(),
+        reason: e.reason,
+    })
 }
 
 fn q(value: f64, unit: &str) -> Value {

@@ -5,7 +5,6 @@
 //! checksum of everything before it. Floats are stored bit for bit, so a loaded state is
 //! exactly the saved one.
 
-use std::io::Write;
 use std::path::Path;
 
 use glam::DVec2;
@@ -19,30 +18,15 @@ fn io_err(path: &Path, reason: impl std::fmt::Display) -> DemError {
     }
 }
 
-/// Writes `bytes` to `path` atomically: a temporary file in the same directory is written,
-/// synced and renamed over `path`, so readers never see a half-written file.
+/// Writes `bytes` to `path` atomically and durably (temporary `.tmp.NAME` in the same
+/// directory, fsync, rename, directory fsync), so readers never see a half-written file.
+/// The implementation is [`saltus_units::fs::write_atomic`], shared by every crate that
+/// writes outputs; this wrapper keeps the DEM's error type.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DemError> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .ok_or_else(|| io_err(path, "not a file path"))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let mut f = std::fs::File::create(&tmp).map_err(|e| io_err(&tmp, e))?;
-    f.write_all(bytes).map_err(|e| io_err(&tmp, e))?;
-    f.sync_all().map_err(|e| io_err(&tmp, e))?;
-    drop(f);
-    std::fs::rename(&tmp, path).map_err(|e| io_err(path, e))?;
-    if let Ok(d) = std::fs::File::open(dir) {
-        let _ = d.sync_all();
-    }
-    Ok(())
+    saltus_units::fs::write_atomic(path, bytes).map_err(|e| DemError::Io {
+        path: e.path.display().to_string(),
+        reason: e.reason,
+    })
 }
 
 /// Little-endian binary writer with a trailing checksum.

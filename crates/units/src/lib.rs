@@ -9,6 +9,8 @@
 //!   scales and is provided by [`ControlParameters::to_environment`].
 //! * [`Planet`] holds sourced presets (Earth air, Earth water, Mars, Venus, Titan, Triton,
 //!   Pluto, snow on Earth); every field can be overridden afterwards.
+//! * [`fs`] writes files atomically and durably (temporary + fsync + rename), for every
+//!   crate that writes outputs.
 //! * [`internal`] documents and converts the simulation's internal unit system:
 //!   median diameter `d = 1`, buoyancy-reduced gravity `g̃ = 1`, grain density `ρp = 1`.
 //!
@@ -29,6 +31,7 @@
 #![warn(missing_docs)]
 
 mod environment;
+pub mod fs;
 pub mod internal;
 mod planets;
 
