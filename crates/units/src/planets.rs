@@ -86,6 +86,11 @@ impl Atmosphere {
 }
 
 /// Planetary presets. Each names the grain material assumed.
+///
+/// In scene files (serde) a preset may be named as on the command line (`earth`, `water`,
+/// `mars`, `venus`, `titan`, `triton`, `pluto`, `snow`, as `saltus scene` documents), by its
+/// snake-case name (`earth_air`, `earth_water`, `earth_snow`: what serialisation writes) or
+/// by the variant name (`EarthAir`, `Mars`, ...).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Planet {
@@ -94,22 +99,26 @@ pub enum Planet {
     /// ISO 2533 standard atmosphere at sea level: p = 101 325 Pa, T = 288.15 K (gives
     /// ρ = 1.225 kg/m³, μ = 1.79e-5 Pa s as tabulated). g = 9.80665 m/s² (standard
     /// gravity, CGPM 1901). Quartz ρp = 2650 kg/m³.
+    #[serde(alias = "earth", alias = "air", alias = "EarthAir")]
     EarthAir,
     /// Earth, water at 20 °C, quartz sand.
     ///
     /// ρf = 998.2 kg/m³, μ = 1.0016e-3 Pa s (IAPWS-95 / IAPWS 2008 viscosity formulation, as
     /// tabulated in the CRC Handbook of Chemistry and Physics). Quartz ρp = 2650 kg/m³.
+    #[serde(alias = "water", alias = "EarthWater")]
     EarthWater,
     /// Mars, CO₂ atmosphere, basaltic sand.
     ///
     /// p = 636 Pa (6.36 mbar at the mean radius), T = 210 K (mean surface temperature),
     /// g = 3.71 m/s²: NASA NSSDC Mars Fact Sheet (Williams; ESA's "Meet Mars" gives 6.35 mbar
     /// and 3.711 m/s²). Basalt ρp = 3000 kg/m³ (dark Martian dune sand is basaltic).
+    #[serde(alias = "Mars")]
     Mars,
     /// Venus, CO₂ atmosphere, basaltic sand.
     ///
     /// p = 9.2 MPa (92 bar), T = 737 K, g = 8.87 m/s²: NASA NSSDC Venus Fact Sheet (which
     /// lists ρ ≈ 65 kg/m³; the ideal gas gives 66). Basalt ρp = 3000 kg/m³.
+    #[serde(alias = "Venus")]
     Venus,
     /// Titan, N₂ atmosphere, organic sand.
     ///
@@ -117,6 +126,7 @@ pub enum Planet {
     /// Nature 438, 785). g = 1.352 m/s² (NASA NSSDC Saturnian Satellite Fact Sheet).
     /// Grains: organic (hydrocarbon/nitrile) sand, ρp = 1000 kg/m³ — an *assumption*; the
     /// literature uses 800–1500 kg/m³.
+    #[serde(alias = "Titan")]
     Titan,
     /// Triton, N₂ atmosphere, nitrogen-ice grains.
     ///
@@ -125,6 +135,7 @@ pub enum Planet {
     /// Neptunian Satellite Fact Sheet). Grains: solid N₂, ρp = 1000 kg/m³ (solid nitrogen is
     /// 0.95–1.03 g/cm³ between 35 and 63 K; Scott 1976, Phys. Rep. 27, 89) — the grain
     /// material of Triton's streaks is not known.
+    #[serde(alias = "Triton")]
     Triton,
     /// Pluto, N₂ atmosphere, methane-ice sand.
     ///
@@ -132,11 +143,13 @@ pub enum Planet {
     /// Icarus 290, 96), T = 45 K (near-surface, New Horizons; Britannica), g = 0.62 m/s²
     /// (NASA NSSDC Pluto Fact Sheet). Grains: methane ice (Telfer et al. 2018, Science 360,
     /// 992: dunes of 200–300 µm methane-ice grains), ρp = 500 kg/m³ (solid CH₄ ≈ 0.5 g/cm³).
+    #[serde(alias = "Pluto")]
     Pluto,
     /// Earth, snow: ice grains in air at −10 °C at sea level.
     ///
     /// p = 101 325 Pa, T = 263.15 K, dry air; ice Ih ρp = 917 kg/m³ (at 0 °C; CRC Handbook).
     /// g = 9.80665 m/s².
+    #[serde(alias = "snow", alias = "EarthSnow")]
     EarthSnow,
 }
 

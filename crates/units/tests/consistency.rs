@@ -123,3 +123,19 @@ fn bad_inputs_name_the_field() {
     assert!(Planet::from_name("mars").is_some());
     assert!(Planet::from_name("vulcan").is_none());
 }
+
+/// Scene files name planets as `saltus scene` documents them (`earth`, `water`, `snow`, ...),
+/// by their snake-case serialisation (`earth_air`) or by the variant name (`EarthAir`).
+#[test]
+fn planet_names_of_the_cli_and_the_variants_deserialise() {
+    for p in Planet::ALL {
+        let variant = format!("{p:?}");
+        for name in [p.name().to_string(), variant] {
+            let back: Planet = ron::from_str(&name).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert_eq!(back, p, "{name}");
+        }
+        let written = ron::to_string(&p).unwrap();
+        assert_eq!(ron::from_str::<Planet>(&written).unwrap(), p);
+    }
+    assert!(ron::from_str::<Planet>("jupiter").is_err());
+}
