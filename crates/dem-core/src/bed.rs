@@ -182,91 +182,207 @@ pub fn glued_layer(length: f64, poly: &Polydispersity, rng: &mut Uniform, first_
     g
 }
 
+/// Spacing of the loose grid the mobile grains are released from (1.1 d_max), its number
+/// of columns in a domain of length `length`, and the height of its lowest row.
+fn loose_grid(length: f64, poly: &Polydispersity) -> (f64, usize, f64) {
+    let s = 1.1 * poly.max;
+    let nx = ((length / s).floor() as usize).max(1);
+    (s, nx, poly.max + 0.5 * s)
+}
+
+/// Number of mobile grains of a bed of `layers` layers over `length` (d): layers × L/d̄.
+pub fn mobile_grains(length: f64, layers: f64, poly: &Polydispersity) -> usize {
+    (layers * length / poly.mean()).round() as usize
+}
+
+/// Height (d) that the top of the loose grid of [`prepare`] reaches at most (the grains'
+/// tops at the largest diameter): the domain must be taller than this.
+pub fn loose_grid_top(length: f64, layers: f64, poly: &Polydispersity) -> f64 {
+    let (s, nx, z0) = loose_grid(length, poly);
+    let rows = mobile_grains(length, layers, poly).div_ceil(nx).max(1);
+    z0 + (rows - 1) as f64 * s + 0.5 * poly.max
+}
+
+/// Grain-steps per settling slice: [`Settling::step`] returns to its caller after about
+/// this much work (a fraction of a second), so that a bed preparation can be stopped and
+/// checkpointed at any time scale. The slice length depends only on the grain count, never
+/// on the clock: results do not depend on when a caller stops.
+const SLICE_WORK: u64 = 2_000_000;
+
+/// A bed being prepared: [`prepare`] cut into slices, so that a caller can stop between
+/// slices (a wall-clock limit, a signal), save the DEM state ([`Dem::export_state`]) and
+/// continue later ([`Settling::resume`] with the imported [`Dem`]) bitwise identically to an
+/// uninterrupted preparation.
+///
+/// The settling runs in units of `⌈1/dt⌉` steps (about 1 √(d/g̃)); after each unit the
+/// kinetic energy is checked against the threshold and `progress` is called. Each unit is
+/// run in slices of at most `SLICE_WORK / grains` steps. The state is the DEM alone: its
+/// step counter says where in the schedule the preparation is.
+#[derive(Debug)]
+pub struct Settling<M: ContactModel> {
+    dem: Dem<M>,
+    spec: BedSpec,
+    /// Steps per settling unit.
+    chunk: u64,
+    /// Steps per slice.
+    slice: u64,
+    settled: bool,
+    done: bool,
+}
+
+impl<M: ContactModel> Settling<M> {
+    /// Builds the loose bed of `spec` (a glued layer, then `layers × L/d̄` mobile grains on a
+    /// loose grid just above it, spacing 1.1 d_max, random horizontal jitter and velocities
+    /// up to 0.1 √(g̃d)), ready to settle.
+    pub fn start(model: M, params: DemParams, spec: &BedSpec) -> Result<Self, DemError> {
+        spec.polydispersity.validate()?;
+        if !(spec.layers.is_finite() && spec.layers > 0.0) {
+            return Err(DemError::Invalid {
+                field: "layers",
+                value: spec.layers,
+                allowed: "must be a finite number > 0",
+            });
+        }
+        let poly = spec.polydispersity;
+        let mut rng = Uniform::new(spec.seed);
+        let mut grains = glued_layer(params.length, &poly, &mut rng, 0);
+        let glued = grains.len();
+        let mobile = mobile_grains(params.length, spec.layers, &poly);
+        let (s, nx, z0) = loose_grid(params.length, &poly);
+        let sx = params.length / nx as f64;
+        for k in 0..mobile {
+            let (col, row) = (k % nx, k / nx);
+            let d = rng.range(poly.min, poly.max);
+            let x = (col as f64 + 0.5) * sx + rng.range(-0.05, 0.05) * sx;
+            let z = z0 + row as f64 * s;
+            let v = DVec2::new(rng.range(-0.1, 0.1), rng.range(-0.1, 0.0));
+            grains.push((glued + k) as u32, DVec2::new(x, z), v, 0.0, d, false);
+        }
+        let top = grains
+            .pos
+            .iter()
+            .zip(&grains.radius)
+            .map(|(p, r)| p.y + r)
+            .fold(0.0, f64::max);
+        if top >= params.height {
+            return Err(DemError::Invalid {
+                field: "height",
+                value: params.height,
+                allowed: "domain too low for the bed's initial loose grid; raise height",
+            });
+        }
+        Self::resume(Dem::new(model, params, grains)?, spec)
+    }
+
+    /// Continues a preparation from its DEM (fresh from [`Settling::start`], or rebuilt from
+    /// a saved state with [`Dem::import_state`]) with the same `spec`.
+    pub fn resume(dem: Dem<M>, spec: &BedSpec) -> Result<Self, DemError> {
+        let chunk = (1.0 / dem.dt()).ceil().max(1.0) as u64;
+        let n = dem.grains().len().max(1) as u64;
+        let slice = (SLICE_WORK / n).clamp(1, chunk);
+        Ok(Self {
+            dem,
+            spec: *spec,
+            chunk,
+            slice,
+            settled: false,
+            done: false,
+        })
+    }
+
+    /// Sets the slice length in steps (≥ 1; default about `SLICE_WORK / grains`, at most
+    /// one settling unit). The result does not depend on it, only how often
+    /// [`Settling::step`] returns.
+    pub fn set_slice(&mut self, steps: u64) {
+        self.slice = steps.clamp(1, self.chunk);
+    }
+
+    /// The DEM (to save its state between slices).
+    pub fn dem(&self) -> &Dem<M> {
+        &self.dem
+    }
+
+    /// Whether the preparation has finished (settled or out of time).
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    fn mobile(&self) -> usize {
+        let g = self.dem.grains();
+        g.len() - g.glued_count()
+    }
+
+    fn ke(&self) -> f64 {
+        let d = self.dem.diagnostics();
+        (d.kinetic_translational + d.kinetic_rotational) / self.mobile().max(1) as f64
+    }
+
+    /// Runs one slice; at the end of a settling unit checks the kinetic energy and calls
+    /// `progress(time, ke)`. Returns whether the preparation is finished.
+    pub fn step(&mut self, mut progress: impl FnMut(f64, f64)) -> Result<bool, DemError> {
+        if self.done {
+            return Ok(true);
+        }
+        let into = self.dem.step_count() % self.chunk;
+        if into == 0 && self.dem.time() >= self.spec.max_time {
+            self.done = true;
+            return Ok(true);
+        }
+        let gravity = DampedGravity {
+            g: Gravity::default().0,
+            rate: self.spec.damping.max(0.0),
+        };
+        let n = self.slice.min(self.chunk - into);
+        self.dem.run(n, &gravity)?;
+        if self.dem.step_count() % self.chunk == 0 {
+            let ke = self.ke();
+            progress(self.dem.time(), ke);
+            if ke < self.spec.ke_threshold {
+                self.settled = true;
+                self.done = true;
+            }
+        }
+        Ok(self.done)
+    }
+
+    /// The bed and what the preparation produced.
+    pub fn finish(self) -> (Dem<M>, BedReport) {
+        let ke = self.ke();
+        let g = self.dem.grains();
+        let top = g
+            .pos
+            .iter()
+            .zip(&g.radius)
+            .map(|(p, r)| p.y + r)
+            .fold(0.0, f64::max);
+        let report = BedReport {
+            glued: g.glued_count(),
+            mobile: self.mobile(),
+            steps: self.dem.step_count(),
+            time: self.dem.time(),
+            ke_per_grain: ke,
+            max_overlap: self.dem.diagnostics().max_overlap,
+            top,
+            settled: self.settled,
+        };
+        (self.dem, report)
+    }
+}
+
 /// Builds a bed: a glued layer, then `layers × L/d̄` mobile grains released from a loose
 /// grid just above it (spacing 1.1 d_max, random horizontal jitter and velocities up to
 /// 0.1 √(g̃d)) and settled under gravity (0, −1) until the kinetic energy per mobile grain
 /// falls below `ke_threshold`. `progress(time, ke)` is called after every 1 √(d/g̃).
+/// The same as [`Settling`] run to the end.
 pub fn prepare<M: ContactModel>(
     model: M,
     params: DemParams,
     spec: &BedSpec,
     mut progress: impl FnMut(f64, f64),
 ) -> Result<(Dem<M>, BedReport), DemError> {
-    spec.polydispersity.validate()?;
-    if !(spec.layers.is_finite() && spec.layers > 0.0) {
-        return Err(DemError::Invalid {
-            field: "layers",
-            value: spec.layers,
-            allowed: "must be a finite number > 0",
-        });
-    }
-    let poly = spec.polydispersity;
-    let mut rng = Uniform::new(spec.seed);
-    let mut grains = glued_layer(params.length, &poly, &mut rng, 0);
-    let glued = grains.len();
-    let mobile = (spec.layers * params.length / poly.mean()).round() as usize;
-    let s = 1.1 * poly.max;
-    let nx = ((params.length / s).floor() as usize).max(1);
-    let sx = params.length / nx as f64;
-    let z0 = poly.max + 0.5 * s;
-    for k in 0..mobile {
-        let (col, row) = (k % nx, k / nx);
-        let d = rng.range(poly.min, poly.max);
-        let x = (col as f64 + 0.5) * sx + rng.range(-0.05, 0.05) * sx;
-        let z = z0 + row as f64 * s;
-        let v = DVec2::new(rng.range(-0.1, 0.1), rng.range(-0.1, 0.0));
-        grains.push((glued + k) as u32, DVec2::new(x, z), v, 0.0, d, false);
-    }
-    let top = grains
-        .pos
-        .iter()
-        .zip(&grains.radius)
-        .map(|(p, r)| p.y + r)
-        .fold(0.0, f64::max);
-    if top >= params.height {
-        return Err(DemError::Invalid {
-            field: "height",
-            value: params.height,
-            allowed: "domain too low for the bed's initial loose grid; raise height",
-        });
-    }
-    let mut dem = Dem::new(model, params, grains)?;
-    let gravity = DampedGravity {
-        g: Gravity::default().0,
-        rate: spec.damping.max(0.0),
-    };
-    let chunk = (1.0 / dem.dt()).ceil().max(1.0) as u64;
-    let mut ke = f64::INFINITY;
-    let mut settled = false;
-    while dem.time() < spec.max_time {
-        dem.run(chunk, &gravity)?;
-        let d = dem.diagnostics();
-        ke = (d.kinetic_translational + d.kinetic_rotational) / mobile.max(1) as f64;
-        progress(dem.time(), ke);
-        if ke < spec.ke_threshold {
-            settled = true;
-            break;
-        }
-    }
-    let d = dem.diagnostics();
-    let g = dem.grains();
-    let top = g
-        .pos
-        .iter()
-        .zip(&g.radius)
-        .map(|(p, r)| p.y + r)
-        .fold(0.0, f64::max);
-    let report = BedReport {
-        glued,
-        mobile,
-        steps: dem.step_count(),
-        time: dem.time(),
-        ke_per_grain: ke,
-        max_overlap: d.max_overlap,
-        top,
-        settled,
-    };
-    Ok((dem, report))
+    let mut s = Settling::start(model, params, spec)?;
+    while !s.step(&mut progress)? {}
+    Ok(s.finish())
 }
 
 /// Areal packing fraction Σ π r² / (L Δz) of grains whose centres lie in [z_lo, z_hi),

@@ -275,7 +275,8 @@ proptest! {
     }
 }
 
-/// Splitting a run into segments (as observers and checkpoints do) does not change a bit:
+/// Splitting a run into segments (as observers, checkpoints, wall-clock checks and the
+/// bed-preparation slices do) does not change a bit:
 /// run(1000) ≡ run(400) + run(1) + run(599).
 #[test]
 fn segmented_runs_are_identical() {
@@ -286,4 +287,50 @@ fn segmented_runs_are_identical() {
         b.run(n, &Gravity::default()).unwrap();
     }
     assert_eq!(a.state_hash(), b.state_hash());
+}
+
+/// A bed preparation stopped between slices, saved (export → bytes → import into a new
+/// `Dem`) and continued is bitwise the uninterrupted `prepare`.
+#[test]
+fn settling_resumed_from_saved_states_equals_prepare() {
+    let params = DemParams {
+        length: 20.0,
+        height: 20.0,
+        ..Default::default()
+    };
+    let spec = BedSpec {
+        layers: 3.0,
+        seed: 4,
+        ke_threshold: 1e-4,
+        ..Default::default()
+    };
+    let (full, report) = bed::prepare(spring_model(), params, &spec, |_, _| {}).unwrap();
+    assert!(report.settled, "{report:?}");
+    let mut s = bed::Settling::start(spring_model(), params, &spec).unwrap();
+    s.set_slice(97);
+    let mut slices = 0u64;
+    let mut saves = 0;
+    loop {
+        if s.step(|_, _| {}).unwrap() {
+            break;
+        }
+        slices += 1;
+        if slices % 3 == 0 {
+            // save and continue from a fresh DEM, as a resumed process would
+            let mut w = BinWriter::new(b"TESTBED\x01");
+            write_state(&mut w, &s.dem().export_state());
+            let bytes = w.finish();
+            let r = &mut BinReader::new(&bytes, b"TESTBED\x01", std::path::Path::new("m")).unwrap();
+            let st = read_state(r).unwrap();
+            let mut dem = Dem::new(spring_model(), params, st.grains.clone()).unwrap();
+            dem.import_state(st).unwrap();
+            s = bed::Settling::resume(dem, &spec).unwrap();
+            s.set_slice(97 + slices % 5);
+            saves += 1;
+        }
+    }
+    assert!(saves >= 3, "{saves} saves in {slices} slices");
+    let (resumed, r2) = s.finish();
+    assert_eq!(resumed.state_hash(), full.state_hash());
+    assert_eq!(r2.steps, report.steps);
 }
