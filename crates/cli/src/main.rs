@@ -29,14 +29,18 @@ enum Command {
 fn main() {
     let cli = Cli::parse();
     let result = match &cli.command {
-        Command::Predict(a) => predict::run(a),
-        Command::Fit(a) => fit::run(a),
-        Command::Bench(a) => bench::run(a),
+        Command::Predict(a) => predict::run(a).map(|()| 0),
+        Command::Fit(a) => fit::run(a).map(|()| 0),
+        Command::Bench(a) => bench::run(a).map(|()| 0),
+        // 0 finished, 3 unstable, 4 interrupted (resumable); errors are 1
         Command::Run(a) => run::run(a),
-        Command::Scene => run::print_scene(),
+        Command::Scene => run::print_scene().map(|()| 0),
     };
-    if let Err(e) = result {
-        eprintln!("error: {e:#}");
-        std::process::exit(1);
+    match result {
+        Ok(code) => std::process::exit(code),
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::exit(run::EXIT_FAILED);
+        }
     }
 }

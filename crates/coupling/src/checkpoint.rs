@@ -4,7 +4,7 @@
 //! uninterrupted one.
 
 use saltus_dem_core::io::{BinReader, BinWriter, read_state, write_state};
-use saltus_dem_core::{ContactModel, DemState};
+use saltus_dem_core::{ContactModel, Dem, DemState};
 use saltus_drag_laws::DragLaw;
 use saltus_fluid_rans::TurbulenceClosure;
 
@@ -12,6 +12,36 @@ use crate::sim::{Clock, ErrorRecord, Phase, Simulation};
 use crate::{CouplingError, Scene};
 
 const MAGIC: &[u8; 8] = b"SALTCKP\x01";
+const PREP_MAGIC: &[u8; 8] = b"SALTPRP\x01";
+
+/// A bed-preparation checkpoint: the scene and the settling DEM's complete state
+/// ([`crate::prepare::build_resumable`] continues from it bitwise identically).
+pub fn write_preparing<C: ContactModel>(scene: &Scene, dem: &Dem<C>) -> Vec<u8> {
+    let mut w = BinWriter::new(PREP_MAGIC);
+    w.bytes(scene.to_ron().as_bytes());
+    write_state(&mut w, &dem.export_state());
+    w.finish()
+}
+
+/// Reads a bed-preparation checkpoint and checks it belongs to `scene`.
+pub fn read_preparing(bytes: &[u8], scene: &Scene) -> Result<DemState, CouplingError> {
+    let mut r = BinReader::new(bytes, PREP_MAGIC, std::path::Path::new("bed checkpoint"))?;
+    check_scene(&mut r, scene)?;
+    Ok(read_state(&mut r)?)
+}
+
+fn check_scene(r: &mut BinReader<'_>, scene: &Scene) -> Result<(), CouplingError> {
+    let text = String::from_utf8_lossy(r.bytes()?).into_owned();
+    let saved = Scene::parse(&text)?;
+    if &saved != scene {
+        return Err(CouplingError::Invalid {
+            field: "checkpoint",
+            value: 0.0,
+            allowed: "the checkpoint was written by a different scene; resume with the run directory's own scene.ron",
+        });
+    }
+    Ok(())
+}
 
 /// Serialises the state of `sim`.
 pub fn write<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure>(
@@ -113,15 +143,7 @@ struct FluidSaved {
 pub fn read(bytes: &[u8], scene: &Scene) -> Result<Checkpoint, CouplingError> {
     let path = std::path::Path::new("checkpoint");
     let mut r = BinReader::new(bytes, MAGIC, path)?;
-    let text = String::from_utf8_lossy(r.bytes()?).into_owned();
-    let saved = Scene::parse(&text)?;
-    if &saved != scene {
-        return Err(CouplingError::Invalid {
-            field: "checkpoint",
-            value: 0.0,
-            allowed: "the checkpoint was written by a different scene; resume with the run directory's own scene.ron",
-        });
-    }
+    check_scene(&mut r, scene)?;
     let dem = read_state(&mut r)?;
     let fluid = if r.u64()? == 1 {
         let u = r.f64s()?;

@@ -118,6 +118,8 @@ pub trait Runnable {
     /// Advances exactly `steps` DEM steps without statistics or outputs
     /// ([`Simulation::step`]).
     fn step(&mut self, steps: u64) -> Result<(), CouplingError>;
+    /// Counts the wall clock from `start` ([`Simulation::set_wall_start`]).
+    fn set_wall_start(&mut self, start: std::time::Instant);
 }
 
 impl<D: DragLaw + 'static, C: ContactModel + Copy + 'static, T: TurbulenceClosure + 'static>
@@ -140,6 +142,9 @@ impl<D: DragLaw + 'static, C: ContactModel + Copy + 'static, T: TurbulenceClosur
     }
     fn step(&mut self, steps: u64) -> Result<(), CouplingError> {
         Simulation::step(self, steps)
+    }
+    fn set_wall_start(&mut self, start: std::time::Instant) {
+        Simulation::set_wall_start(self, start)
     }
     fn state_hash(&self) -> u64 {
         let mut h = Fnv(self.dem.state_hash());

@@ -22,6 +22,8 @@ pub mod checkpoint;
 mod dispatch_impl;
 pub mod forces;
 pub mod output;
+pub mod prepare;
+mod ron_context;
 pub mod scene;
 mod sim;
 
@@ -29,9 +31,10 @@ pub use dispatch_impl::{
     Runnable, Visit, WithContact, WithDrag, build, build_with_contact, build_with_drag, dispatch,
     resume,
 };
+pub use prepare::{BuildControl, BuildOptions, Built, build_resumable};
 pub use scene::{
     BedSource, Coupling, DEFAULT_SCENE, DomainSpec, EnvironmentSpec, FlowSpec, FluidGrid, Launch,
-    OutputSpec, Resolved, SCENE_VERSION, Scene, TimeSpec,
+    Limits, OutputSpec, Resolved, SCENE_VERSION, Scene, SceneSize, TimeSpec,
 };
 pub use sim::{
     Clock, Control, ErrorRecord, FluidPart, Phase, SERIAL_BELOW_GRAINS, Simulation, Stats,
@@ -84,6 +87,26 @@ pub enum CouplingError {
         value: f64,
         /// What is allowed.
         allowed: &'static str,
+    },
+    /// A field has a value outside a limit that depends on other fields (e.g. the run would
+    /// not fit in memory).
+    #[error("invalid scene field {field} = {value}: {allowed}")]
+    OutOfRange {
+        /// Field path.
+        field: &'static str,
+        /// Value given.
+        value: f64,
+        /// What is allowed, with the numbers it depends on.
+        allowed: String,
+    },
+    /// A component's own validation error (contact model, drag law, closure, grain sizes,
+    /// environment), with the scene field that holds the component.
+    #[error("in scene field {field}: {source}")]
+    In {
+        /// Field path of the component.
+        field: &'static str,
+        /// The component's error.
+        source: Box<CouplingError>,
     },
     /// Environment / unit errors.
     #[error(transparent)]

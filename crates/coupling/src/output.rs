@@ -183,6 +183,9 @@ pub fn summary(r: &RunReport, stop: &StopReason, prov: &Provenance) -> Value {
     let (status, reason) = match stop {
         StopReason::Unstable(what) => ("unstable", what.clone()),
         StopReason::Running => ("running", "checkpoint".into()),
+        // stopped resumably: not finished (status.json and `--resume` rely on this)
+        StopReason::WallClock => ("interrupted", "wall_clock".into()),
+        StopReason::Interrupted => ("interrupted", "interrupted".into()),
         other => ("finished", format!("{other:?}").to_lowercase()),
     };
     let last = &r.last;
@@ -267,12 +270,14 @@ pub fn summary(r: &RunReport, stop: &StopReason, prov: &Provenance) -> Value {
 }
 
 /// Writes `summary.json`, the CSV files and (if the scene asks) the plots into `dir`.
+/// Returns notes on what was skipped: a plot that cannot be drawn (e.g. a run with a single
+/// statistics sample) is left out with a note instead of failing the outputs.
 pub fn write_all(
     dir: &Path,
     r: &RunReport,
     stop: &StopReason,
     prov: &Provenance,
-) -> Result<(), CouplingError> {
+) -> Result<Vec<String>, CouplingError> {
     std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
     let s = summary(r, stop, prov);
     write(
@@ -366,10 +371,27 @@ pub fn write_all(
         }
         write(&dir.join("fluid.csv"), &c)?;
     }
+    let mut notes = Vec::new();
     if r.scene.outputs.plots {
-        plots(dir, r)?;
+        plots(dir, r, &mut notes);
     }
-    Ok(())
+    Ok(notes)
+}
+
+/// Saves one plot, or notes why it was skipped (and removes an older version of it, so that
+/// no plot of an earlier state is left next to the new outputs).
+fn plot_or_note(
+    path: &Path,
+    notes: &mut Vec<String>,
+    draw: impl FnOnce(&Path) -> Result<(), saltus_analysis::AnalysisError>,
+) {
+    if let Err(e) = draw(path) {
+        let _ = std::fs::remove_file(path);
+        let name = path
+            .file_name()
+            .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+        notes.push(format!("{name} not drawn: {e}"));
+    }
 }
 
 fn interp(z: &[f64], v: &[f64], x: f64) -> f64 {
@@ -390,7 +412,7 @@ fn interp(z: &[f64], v: &[f64], x: f64) -> f64 {
 /// Bins with fewer grain-samples than this are left out of the plotted grain averages.
 const PLOT_MIN_GRAINS: f64 = 10.0;
 
-fn plots(dir: &Path, r: &RunReport) -> Result<(), CouplingError> {
+fn plots(dir: &Path, r: &RunReport, notes: &mut Vec<String>) {
     if let (Some(p), Some(qq)) = (&r.profiles, &r.quantities) {
         let zs = qq.bed_surface;
         let top = r.scene.domain.height;
@@ -482,7 +504,9 @@ fn plots(dir: &Path, r: &RunReport) -> Result<(), CouplingError> {
                 ],
             ));
         }
-        save_panels_png(&panels, 3, &dir.join("profiles.png"), (520, 420))?;
+        plot_or_note(&dir.join("profiles.png"), notes, |p| {
+            save_panels_png(&panels, 3, p, (520, 420))
+        });
     }
     if !r.records.is_empty() {
         let band = Band {
@@ -510,9 +534,10 @@ fn plots(dir: &Path, r: &RunReport) -> Result<(), CouplingError> {
             },
             ..Default::default()
         };
-        fig.save_png(&dir.join("q_error.png"), (800, 500))?;
+        plot_or_note(&dir.join("q_error.png"), notes, |p| {
+            fig.save_png(p, (800, 500))
+        });
     }
-    Ok(())
 }
 
 /// Writes one VTK particle snapshot `snapshots/grains_NNNNN.vtp`.

@@ -19,6 +19,41 @@ pub const SCENE_VERSION: u32 = 1;
 /// field. `saltus scene` prints it; `saltus run` without a scene runs it.
 pub const DEFAULT_SCENE: &str = include_str!("../scenes/default.ron");
 
+/// Largest runs a scene may ask for: generous for research (10⁵–10⁶ grains and long tall
+/// domains are real), small enough that a typo (`length: 1e12`, `dz: 1e-7`) is refused with
+/// a message instead of aborting on a failed allocation. A run near the grain limit needs
+/// about 2 GB of memory.
+#[derive(Debug, Clone, Copy)]
+pub struct Limits;
+
+impl Limits {
+    /// Grains (mobile + glued) of a prepared bed.
+    pub const MAX_GRAINS: usize = 4_000_000;
+    /// Periodic length (d).
+    pub const MAX_LENGTH: f64 = 1e7;
+    /// Domain height (d).
+    pub const MAX_HEIGHT: f64 = 1e6;
+    /// Length × height (d²): bounds the neighbour-search cell grid (~0.5 cells per d²).
+    pub const MAX_AREA: f64 = 2e8;
+    /// Cells of the fluid column.
+    pub const MAX_FLUID_CELLS: usize = 1_000_000;
+    /// Height bins of the profiles.
+    pub const MAX_PROFILE_BINS: usize = 1_000_000;
+    /// Time steps per contact time.
+    pub const MAX_STEPS_PER_CONTACT: f64 = 1e5;
+}
+
+/// What a run of a scene allocates ([`Scene::size`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SceneSize {
+    /// Grains (mobile + glued) of a prepared bed.
+    pub grains: usize,
+    /// Fluid cells (0 without a flow).
+    pub fluid_cells: usize,
+    /// Profile height bins.
+    pub profile_bins: usize,
+}
+
 /// A run description. Unknown fields are errors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -296,7 +331,7 @@ impl Scene {
         let opts = ron_options();
         let probe: VersionProbe = opts
             .from_str(text)
-            .map_err(|e| SceneError::Parse(e.to_string()))?;
+            .map_err(|e| SceneError::Parse(crate::ron_context::describe(text, &e)))?;
         if probe.version != SCENE_VERSION {
             return Err(SceneError::Version {
                 found: probe.version,
@@ -305,7 +340,7 @@ impl Scene {
         }
         let scene: Scene = opts
             .from_str(text)
-            .map_err(|e| SceneError::Parse(e.to_string()))?;
+            .map_err(|e| SceneError::Parse(crate::ron_context::describe(text, &e)))?;
         scene.validate()?;
         Ok(scene)
     }
@@ -337,6 +372,9 @@ impl Scene {
     }
 
     /// Checks every field; the error names the field, the value and what is allowed.
+    /// Besides each field's own range, the sizes of what a run allocates (grains, fluid
+    /// cells, profile bins, neighbour cells) are estimated and refused above the limits of
+    /// [`Limits`], before anything is allocated.
     pub fn validate(&self) -> Result<(), SceneError> {
         let pos = |field: &'static str, v: f64| -> Result<(), SceneError> {
             if v.is_finite() && v > 0.0 {
@@ -349,17 +387,112 @@ impl Scene {
                 })
             }
         };
+        let within = |field: &'static str, v: f64, max: f64, what: &str| {
+            if v <= max {
+                Ok(())
+            } else {
+                Err(SceneError::OutOfRange {
+                    field,
+                    value: v,
+                    allowed: format!("{what} (limit {max:e}; see saltus_coupling::scene::Limits)"),
+                })
+            }
+        };
+        let inside = |field: &'static str| {
+            move |e: SceneError| SceneError::In {
+                field,
+                source: Box::new(e),
+            }
+        };
         self.resolve()?;
-        self.contact.validate()?;
-        pos("domain.length", self.domain.length)?;
-        pos("domain.height", self.domain.height)?;
-        pos("domain.bed_layers", self.domain.bed_layers)?;
-        self.domain.polydispersity.validate()?;
-        if self.domain.height < self.domain.bed_layers + 5.0 {
+        self.contact
+            .validate()
+            .map_err(|e| inside("contact")(e.into()))?;
+        let d = &self.domain;
+        pos("domain.length", d.length)?;
+        within(
+            "domain.length",
+            d.length,
+            Limits::MAX_LENGTH,
+            "must be at most the length limit in d",
+        )?;
+        pos("domain.height", d.height)?;
+        within(
+            "domain.height",
+            d.height,
+            Limits::MAX_HEIGHT,
+            "must be at most the height limit in d",
+        )?;
+        if !(d.bed_layers.is_finite() && d.bed_layers >= 1.0) {
+            return Err(SceneError::Invalid {
+                field: "domain.bed_layers",
+                value: d.bed_layers,
+                allowed: "must be a finite number >= 1 (mobile grain layers; below one layer there is no bed)",
+            });
+        }
+        d.polydispersity
+            .validate()
+            .map_err(|e| inside("domain")(e.into()))?;
+        if !(d.settle_ke.is_finite() && d.settle_ke > 0.0) {
+            return Err(SceneError::Invalid {
+                field: "domain.settle_ke",
+                value: d.settle_ke,
+                allowed: "must be a finite number > 0 (kinetic energy per grain, rho_p d^3 g~ d)",
+            });
+        }
+        // the grains, before the domain checks that depend on them
+        let size = self.size();
+        if size.grains > Limits::MAX_GRAINS {
+            return Err(SceneError::OutOfRange {
+                field: "domain.length",
+                value: d.length,
+                allowed: format!(
+                    "with bed_layers = {} the bed would hold about {:.3e} grains (bed_layers x length / mean diameter + a glued layer); the limit is {:e}",
+                    d.bed_layers,
+                    size.grains as f64,
+                    Limits::MAX_GRAINS as f64
+                ),
+            });
+        }
+        if d.length * d.height > Limits::MAX_AREA {
+            return Err(SceneError::OutOfRange {
+                field: "domain.height",
+                value: d.height,
+                allowed: format!(
+                    "length x height = {:.3e} d^2 exceeds {:e} d^2 (the neighbour search spans the area the grains reach)",
+                    d.length * d.height,
+                    Limits::MAX_AREA
+                ),
+            });
+        }
+        if d.height < d.bed_layers + 5.0 {
             return Err(SceneError::Invalid {
                 field: "domain.height",
-                value: self.domain.height,
+                value: d.height,
                 allowed: "must exceed the bed (about bed_layers d) by at least 5 d",
+            });
+        }
+        if d.bed == BedSource::Prepare {
+            let top =
+                saltus_dem_core::bed::loose_grid_top(d.length, d.bed_layers, &d.polydispersity);
+            if top >= d.height {
+                return Err(SceneError::OutOfRange {
+                    field: "domain.height",
+                    value: d.height,
+                    allowed: format!(
+                        "the bed is rained from a loose grid reaching {top:.1} d (bed_layers = {} in length {}): raise domain.height above it or lower bed_layers",
+                        d.bed_layers, d.length
+                    ),
+                });
+            }
+        }
+        if let BedSource::File(path) = &d.bed
+            && path.trim().is_empty()
+        {
+            return Err(SceneError::Invalid {
+                field: "domain.bed",
+                value: f64::NAN,
+                allowed: "File(\"...\") needs a bed file path (relative to the scene file)",
             });
         }
         if let Some(f) = &self.flow {
@@ -368,11 +501,13 @@ impl Scene {
             match f.drag {
                 DragModel::RarefiedKnudsen(mut r) if r.knudsen.is_none() => {
                     r.knudsen = Some(0.0);
-                    r.validate()?;
+                    r.validate().map_err(|e| inside("flow.drag")(e.into()))?;
                 }
-                d => d.validate()?,
+                d => d.validate().map_err(|e| inside("flow.drag")(e.into()))?,
             }
-            f.closure.validate()?;
+            f.closure
+                .validate()
+                .map_err(|e| inside("flow.closure")(e.into()))?;
             if f.fluid_every == 0 {
                 return Err(SceneError::Invalid {
                     field: "flow.fluid_every",
@@ -381,11 +516,42 @@ impl Scene {
                 });
             }
             pos("flow.grid.dz", f.grid.dz)?;
+            if f.grid.dz >= d.height {
+                return Err(SceneError::OutOfRange {
+                    field: "flow.grid.dz",
+                    value: f.grid.dz,
+                    allowed: format!(
+                        "the fluid cell size must be smaller than domain.height = {} d (the column spans the domain)",
+                        d.height
+                    ),
+                });
+            }
+            if !(f.grid.uniform_height.is_finite() && f.grid.uniform_height >= 0.0) {
+                return Err(SceneError::Invalid {
+                    field: "flow.grid.uniform_height",
+                    value: f.grid.uniform_height,
+                    allowed: "must be a finite number >= 0 (d)",
+                });
+            }
             if !(1.0..=1.2).contains(&f.grid.stretch) {
                 return Err(SceneError::Invalid {
                     field: "flow.grid.stretch",
                     value: f.grid.stretch,
                     allowed: "must lie in [1, 1.2]",
+                });
+            }
+            if size.fluid_cells > Limits::MAX_FLUID_CELLS {
+                return Err(SceneError::OutOfRange {
+                    field: "flow.grid.dz",
+                    value: f.grid.dz,
+                    allowed: format!(
+                        "the fluid column would have about {:.3e} cells (uniform_height {} d, stretch {}, height {} d); the limit is {:e}",
+                        size.fluid_cells as f64,
+                        f.grid.uniform_height,
+                        f.grid.stretch,
+                        d.height,
+                        Limits::MAX_FLUID_CELLS as f64
+                    ),
                 });
             }
         }
@@ -397,6 +563,12 @@ impl Scene {
                 allowed: "must be >= 10",
             });
         }
+        within(
+            "time.steps_per_contact",
+            t.steps_per_contact,
+            Limits::MAX_STEPS_PER_CONTACT,
+            "time steps per contact time must be at most the limit",
+        )?;
         if let Some(dt) = t.dt {
             pos("time.dt", dt)?;
         }
@@ -428,6 +600,17 @@ impl Scene {
         let o = &self.outputs;
         pos("outputs.report_every", o.report_every)?;
         pos("outputs.profile_bin", o.profile_bin)?;
+        if size.profile_bins > Limits::MAX_PROFILE_BINS {
+            return Err(SceneError::OutOfRange {
+                field: "outputs.profile_bin",
+                value: o.profile_bin,
+                allowed: format!(
+                    "domain.height / profile_bin = {:.3e} profile bins; the limit is {:e}",
+                    size.profile_bins as f64,
+                    Limits::MAX_PROFILE_BINS as f64
+                ),
+            });
+        }
         pos("outputs.checkpoint_every", o.checkpoint_every)?;
         if let Some(s) = o.snapshots_every {
             pos("outputs.snapshots_every", s)?;
@@ -436,6 +619,41 @@ impl Scene {
             pos("outputs.checkpoint_every_time", s)?;
         }
         Ok(())
+    }
+
+    /// What a run of this scene allocates, estimated from the scene alone (a prepared bed's
+    /// grains: bed_layers × length / mean diameter mobile grains plus a glued layer of
+    /// length / mean diameter; a bed file's grain count is only known when it is read).
+    pub fn size(&self) -> SceneSize {
+        let d = &self.domain;
+        let mean = d.polydispersity.mean().max(1e-300);
+        let est = |x: f64| {
+            if x.is_finite() {
+                x.max(0.0).min(1e300)
+            } else {
+                1e300
+            }
+        };
+        let grains = est((d.bed_layers + 1.0) * d.length / mean);
+        let fluid_cells = self.flow.as_ref().map_or(0.0, |f| {
+            let g = f.grid;
+            let h = d.height;
+            let uniform = est(g.uniform_height.min(h) / g.dz);
+            let rest = (h - g.uniform_height).max(0.0);
+            let above = if g.stretch > 1.0 {
+                est((1.0 + rest * (g.stretch - 1.0) / (g.dz * g.stretch)).ln() / g.stretch.ln())
+            } else {
+                est(rest / g.dz)
+            };
+            uniform + above + 1.0
+        });
+        let profile_bins = est(d.height / self.outputs.profile_bin);
+        let clamp = |x: f64| x.min(u64::MAX as f64 / 2.0) as usize;
+        SceneSize {
+            grains: clamp(grains),
+            fluid_cells: clamp(fluid_cells),
+            profile_bins: clamp(profile_bins),
+        }
     }
 
     /// The condition in internal units.
@@ -470,9 +688,9 @@ impl Scene {
                 theta,
                 knudsen,
             } => {
-                let mut c = ControlParameters::new(*s, *ga)?;
+                let mut c = ControlParameters::new(*s, *ga).map_err(in_environment)?;
                 c.kn = *knudsen;
-                c.validate()?;
+                c.validate().map_err(in_environment)?;
                 (c, *theta, None)
             }
             EnvironmentSpec::Planet {
@@ -481,12 +699,12 @@ impl Scene {
                 ustar,
                 theta,
             } => {
-                let env = planet.environment(*d)?;
+                let env = planet.environment(*d).map_err(in_environment)?;
                 let th = pick(*ustar, *theta, &env)?;
                 (env.control(), th, Some(env))
             }
             EnvironmentSpec::Dimensional { env, ustar, theta } => {
-                env.validate()?;
+                env.validate().map_err(in_environment)?;
                 let th = pick(*ustar, *theta, env)?;
                 (env.control(), th, Some(env.clone()))
             }
@@ -509,7 +727,10 @@ impl Scene {
             other => other,
         });
         if let Some(d) = &drag {
-            d.validate()?;
+            d.validate().map_err(|e| SceneError::In {
+                field: "flow.drag",
+                source: Box::new(e.into()),
+            })?;
         }
         Ok(Resolved {
             control,
@@ -517,6 +738,13 @@ impl Scene {
             env,
             drag,
         })
+    }
+}
+
+fn in_environment(e: saltus_units::UnitsError) -> SceneError {
+    SceneError::In {
+        field: "environment",
+        source: Box::new(e.into()),
     }
 }
 

@@ -7,7 +7,7 @@ use serde::Serialize;
 use saltus_analysis::stats::{
     GrainSample, ProfileAccumulator, TransportQuantities, batch_means_converged,
 };
-use saltus_dem_core::bed::{self, BedSpec, Uniform};
+use saltus_dem_core::bed::Uniform;
 use saltus_dem_core::{ContactModel, DVec2, Dem, DemParams, Grains, Gravity};
 use saltus_drag_laws::{DragLaw, Fluid};
 use saltus_fluid_rans::{
@@ -256,6 +256,11 @@ pub struct Simulation<D: DragLaw, C: ContactModel, T: TurbulenceClosure> {
     wall_start: Instant,
 }
 
+/// Grain-steps (about 0.1–1 s of work) after which the run loop checks the wall clock,
+/// interruptions and checkpoints even when no output event is due (a tiny `dt` would
+/// otherwise run for hours between checks).
+const MAX_WORK: u64 = 2_000_000;
+
 /// Below this many grains a coupled step is faster on one thread than on two (measured on
 /// the default scene, 1 080 grains: 28.4 s on 1 thread, 31.8 s on 2 for the same run; the
 /// per-step synchronisation outweighs the split work). Results are identical either way.
@@ -263,11 +268,11 @@ pub const SERIAL_BELOW_GRAINS: usize = 2500;
 
 /// The thread count used when the caller does not pin one: 1 for small systems, else the
 /// global rayon pool (`None`).
-fn default_threads(grains: usize) -> Option<usize> {
+pub(crate) fn default_threads(grains: usize) -> Option<usize> {
     (grains < SERIAL_BELOW_GRAINS).then_some(1)
 }
 
-fn dem_params(scene: &Scene) -> DemParams {
+pub(crate) fn dem_params(scene: &Scene) -> DemParams {
     DemParams {
         length: scene.domain.length,
         height: scene.domain.height,
@@ -280,7 +285,8 @@ fn dem_params(scene: &Scene) -> DemParams {
 impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, T> {
     /// Builds a simulation: prepares (or loads) the bed, computes the initial fluid profile
     /// over it, and launches surface grains. `law` and `closure` are only used when the
-    /// scene has a flow. `bed_progress(t, ke)` reports bed settling.
+    /// scene has a flow. `bed_progress(t, ke)` reports bed settling. (To stop, checkpoint
+    /// and resume during the bed preparation, see [`crate::prepare::build_resumable`].)
     pub fn new(
         scene: Scene,
         law: D,
@@ -291,44 +297,52 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
         mut bed_progress: impl FnMut(f64, f64),
     ) -> Result<Self, CouplingError> {
         scene.validate()?;
-        let resolved = scene.resolve()?;
-        let params = dem_params(&scene);
-        let mut dem: Dem<C> = match &scene.domain.bed {
+        crate::prepare::check_fluid(&scene)?;
+        let dem = match &scene.domain.bed {
             BedSource::Prepare => {
-                let spec = BedSpec {
-                    layers: scene.domain.bed_layers,
-                    polydispersity: scene.domain.polydispersity,
-                    seed: scene.seed,
-                    ke_threshold: scene.domain.settle_ke,
-                    ..Default::default()
-                };
-                let (dem, report) = bed::prepare(contact, params, &spec, &mut bed_progress)?;
-                if !report.settled {
-                    tracing::warn!("bed did not reach the kinetic-energy threshold: {report:?}");
-                }
-                dem
+                let mut st = crate::prepare::start_settling(contact, &scene)?;
+                while !st.step(&mut bed_progress)? {}
+                crate::prepare::finish_settling(st)
             }
             BedSource::File(path) => {
-                let p = base_dir.join(path);
-                let (grains, length, height) = saltus_dem_core::io::load_bed(&p)?;
-                if (length - params.length).abs() > 1e-9 || height > params.height + 1e-9 {
-                    return Err(CouplingError::Invalid {
-                        field: "domain.bed",
-                        value: length,
-                        allowed: "the bed file's length must equal domain.length and its height fit below domain.height",
-                    });
-                }
-                Dem::new(contact, params, grains)?
+                crate::prepare::load_bed(contact, &scene, &base_dir.join(path))?
             }
         };
+        Self::from_bed(scene, law, closure, dem, threads)
+    }
+
+    /// The simulation over a prepared (or loaded) bed: computes the initial fluid profile
+    /// over it and launches surface grains.
+    pub(crate) fn from_bed(
+        scene: Scene,
+        law: D,
+        closure: T,
+        mut dem: Dem<C>,
+        threads: Option<usize>,
+    ) -> Result<Self, CouplingError> {
+        let resolved = scene.resolve()?;
         if let Some(t) = threads.or_else(|| default_threads(dem.grains().len())) {
             dem = dem.with_threads(t)?;
         }
         let mut sim = Self::assemble(scene, resolved, dem, law, closure)?;
         sim.stats.bed_surface = sim.bed_top();
-        sim.initial_fluid()?;
+        sim.initial_fluid().map_err(|e| {
+            crate::prepare::fluid_failure(
+                &sim.scene,
+                &sim.resolved,
+                "the initial fluid profile over the bed",
+                e,
+            )
+        })?;
         sim.launch();
         Ok(sim)
+    }
+
+    /// Counts the wall clock (reported wall times and `time.max_wall_seconds`) from
+    /// `start` instead of from construction: a run's clock starts when the run starts,
+    /// bed preparation included.
+    pub fn set_wall_start(&mut self, start: Instant) {
+        self.wall_start = start;
     }
 
     /// Resumes from checkpoint bytes written by this scene's run.
@@ -704,8 +718,12 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
             ]
             .into_iter()
             .fold(f64::INFINITY, f64::min);
+            // at most MAX_WORK grain-steps between the checks below (wall clock, signals,
+            // checkpoints), however far away the next event is: cutting a run does not
+            // change its result (dem-core `segmented_runs_are_identical`)
             let steps = (((next - t) / dt) - 1e-9).ceil().max(1.0) as u64;
-            self.advance(steps)?;
+            let most = (MAX_WORK / self.dem.grains().len().max(1) as u64).max(1);
+            self.advance(steps.min(most))?;
             let t = self.dem.time();
             // energy blow-up check: any grain faster than 1000 u* (or 1000 √(g̃d))
             let vmax = self

@@ -290,6 +290,13 @@ impl<M: ContactModel> Settling<M> {
         })
     }
 
+    /// Runs the preparation on a dedicated pool of `threads` threads (the result is the
+    /// same for any count).
+    pub fn with_threads(mut self, threads: usize) -> Result<Self, DemError> {
+        self.dem = self.dem.with_threads(threads)?;
+        Ok(self)
+    }
+
     /// Sets the slice length in steps (≥ 1; default about `SLICE_WORK / grains`, at most
     /// one settling unit). The result does not depend on it, only how often
     /// [`Settling::step`] returns.
