@@ -119,6 +119,18 @@ pub fn fit_threshold(points: &[(f64, f64)]) -> Result<ThresholdFit, AnalysisErro
             allowed: "need at least 3 (u*, Q) points for 3 parameters (4 for uncertainties)",
         });
     }
+    // Q is a quadratic in u*² (three coefficients): fewer than 3 distinct u* determine
+    // nothing, whatever the minimiser reports
+    let mut distinct: Vec<f64> = points.iter().map(|p| p.0).collect();
+    distinct.sort_by(f64::total_cmp);
+    distinct.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * b.abs());
+    if distinct.len() < 3 {
+        return Err(AnalysisError::Invalid {
+            field: "distinct ustar values",
+            value: distinct.len() as f64,
+            allowed: "degenerate data: the fit has 3 parameters and needs at least 3 distinct u* values (repeated points add no information)",
+        });
+    }
     let u2: Vec<f64> = points.iter().map(|p| p.0 * p.0).collect();
     let q: Vec<f64> = points.iter().map(|p| p.1).collect();
     let umin = points.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
@@ -157,6 +169,13 @@ pub fn fit_threshold(points: &[(f64, f64)]) -> Result<ThresholdFit, AnalysisErro
             field: "ustar_t^2",
             value: p[0],
             allowed: "the best fit has a negative u*t^2: the data do not extrapolate to a positive threshold",
+        });
+    }
+    if !(p.iter().all(|v| v.is_finite()) && rss.is_finite()) {
+        return Err(AnalysisError::Invalid {
+            field: "fit",
+            value: rss,
+            allowed: "degenerate data: the least-squares problem has no finite solution",
         });
     }
     let ut = p[0].sqrt();

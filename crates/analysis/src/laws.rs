@@ -213,6 +213,46 @@ pub struct Prediction {
 /// Above this s drag rarefaction matters (the seed: "f_Kn ≃ 1 for s ≲ 10⁶").
 const RAREFIED_S: f64 = 1e6;
 
+impl Prediction {
+    /// The first quantity of the prediction that is not a finite number, with its value
+    /// (inputs far outside any physical range, e.g. d = 1e300 m, overflow the laws).
+    pub fn first_non_finite(&self) -> Option<(&'static str, f64)> {
+        let mut all: Vec<(&'static str, f64)> = vec![
+            ("s", self.s),
+            ("Ga", self.ga),
+            ("d+", self.d_plus),
+            ("D*", self.d_star),
+            ("f_Kn", self.f_kn),
+            ("D* used", self.d_star_used),
+            ("Ga sqrt(s)", self.ga_sqrt_s),
+            ("f_s", self.f_s),
+            ("hop height", self.hop_height_over_d),
+        ];
+        if let Some(k) = self.kn {
+            all.push(("Kn", k));
+        }
+        for t in &self.thresholds {
+            all.extend([
+                ("u*t+ (Ut)", t.ustar_t_plus_saltation),
+                ("u*t+ (Utgeneral)", t.ustar_t_plus_general),
+                ("Theta_t (Ut)", t.theta_t_saltation),
+                ("Theta_t (Utgeneral)", t.theta_t_general),
+            ]);
+            all.extend(t.ustar_t_saltation_m_s.map(|v| ("u*t (Ut) [m/s]", v)));
+            all.extend(t.ustar_t_general_m_s.map(|v| ("u*t (Utgeneral) [m/s]", v)));
+        }
+        for r in &self.rates {
+            all.extend([
+                ("Q+ (Q)", r.q_plus_saltation),
+                ("Q+ (Qgeneral)", r.q_plus_general),
+            ]);
+            all.extend(r.q_saltation_kg_m_s.map(|v| ("Q (Q) [kg/(m s)]", v)));
+            all.extend(r.q_general_kg_m_s.map(|v| ("Q (Qgeneral) [kg/(m s)]", v)));
+        }
+        all.into_iter().find(|(_, v)| !v.is_finite())
+    }
+}
+
 /// Predicts threshold, regime and (with `theta`) transport rate.
 ///
 /// `env` (optional) supplies dimensional conversions; `control` the dimensionless numbers.

@@ -72,7 +72,21 @@ fn parse_planet(s: &str) -> Result<Planet, String> {
     })
 }
 
-/// Parses `--d`: a single value or FROM:TO:N (log-spaced, N >= 2).
+/// Most points of a sweep (diameters × planets): enough for any plot, small enough that a
+/// typo (`--d 1e-6:1:100000000`) is refused instead of printing for hours.
+pub const MAX_SWEEP_POINTS: usize = 10_000;
+
+/// Refuses a prediction with a non-finite number, naming the inputs.
+fn check_finite(p: &Prediction, inputs: &str) -> Result<()> {
+    if let Some((what, v)) = p.first_non_finite() {
+        bail!(
+            "{inputs}: the scaling laws give {what} = {v}, not a finite number: the inputs are outside any physical range (check the magnitudes and units: d in m, densities in kg/m^3, nu in m^2/s)"
+        );
+    }
+    Ok(())
+}
+
+/// Parses `--d`: a single value or FROM:TO:N (log-spaced, 2 <= N <= MAX_SWEEP_POINTS).
 pub fn parse_diameters(text: &str) -> Result<Vec<f64>> {
     let num = |s: &str| -> Result<f64> {
         let v: f64 = s
@@ -95,6 +109,11 @@ pub fn parse_diameters(text: &str) -> Result<Vec<f64>> {
                 .ok()
                 .filter(|&n| n >= 2)
                 .with_context(|| format!("invalid --d '{text}': N must be an integer >= 2"))?;
+            if n > MAX_SWEEP_POINTS {
+                bail!(
+                    "invalid --d '{text}': N = {n} points exceeds the sweep limit of {MAX_SWEEP_POINTS}"
+                );
+            }
             if b <= a {
                 bail!("invalid --d '{text}': TO must exceed FROM");
             }
@@ -144,6 +163,44 @@ fn environment(args: &PredictArgs, planet: Planet, d: f64) -> Result<Environment
     Ok(env)
 }
 
+/// The inputs of one prediction, for error messages.
+fn inputs(args: &PredictArgs, planet: Planet, d: f64) -> String {
+    let mut t = format!("--planet {planet} --d {d:e} m");
+    for (name, v) in [
+        ("--rho-p", args.rho_p),
+        ("--rho-f", args.rho_f),
+        ("--nu", args.nu),
+        ("--mu", args.mu),
+        ("--g", args.g),
+        ("--ustar", args.ustar),
+        ("--theta", args.theta),
+    ] {
+        if let Some(v) = v {
+            t.push_str(&format!(" {name} {v:e}"));
+        }
+    }
+    t
+}
+
+/// Refuses a --plot path that cannot be written before any work is done.
+fn check_plot_path(path: &std::path::Path) -> Result<()> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
+    if !dir.is_dir() {
+        bail!(
+            "--plot {}: the directory {} does not exist",
+            path.display(),
+            dir.display()
+        );
+    }
+    if path.is_dir() {
+        bail!("--plot {}: is a directory; give a .png file name", path.display());
+    }
+    Ok(())
+}
+
 fn planets(args: &PredictArgs) -> Vec<Planet> {
     if args.planet.is_empty() {
         vec![Planet::EarthAir]
@@ -169,6 +226,17 @@ pub fn run(args: &PredictArgs) -> Result<()> {
         bail!("invalid ustar = {u}: shear velocity must be a finite number > 0 (m/s)");
     }
     let planets = planets(args);
+    if ds.len() * planets.len() > MAX_SWEEP_POINTS {
+        bail!(
+            "a sweep of {} diameters x {} planets = {} points exceeds the sweep limit of {MAX_SWEEP_POINTS}",
+            ds.len(),
+            planets.len(),
+            ds.len() * planets.len()
+        );
+    }
+    if let Some(path) = &args.plot {
+        check_plot_path(path)?;
+    }
     if ds.len() > 1 || planets.len() > 1 {
         return run_sweep(args, &planets, &ds);
     }
@@ -178,6 +246,7 @@ pub fn run(args: &PredictArgs) -> Result<()> {
     let env = environment(args, planets[0], ds[0])?;
     let theta = args.theta.or(args.ustar.map(|u| env.theta(u)));
     let p = laws::predict(&env.control(), Some(&env), theta);
+    check_finite(&p, &inputs(args, planets[0], ds[0]))?;
     if args.json {
         crate::outln!(
             "{}",
@@ -207,6 +276,13 @@ fn run_dimensionless(args: &PredictArgs) -> Result<()> {
         bail!("invalid theta = {t}: Shields number must be a finite number > 0");
     }
     let p = laws::predict(&c, None, args.theta);
+    check_finite(
+        &p,
+        &format!(
+            "--s {s:e} --ga {ga:e}{}",
+            args.theta.map_or(String::new(), |t| format!(" --theta {t:e}"))
+        ),
+    )?;
     if args.json {
         crate::outln!(
             "{}",
@@ -439,6 +515,7 @@ fn run_sweep(args: &PredictArgs, planets: &[Planet], ds: &[f64]) -> Result<()> {
             let env = environment(args, planet, d)?;
             let theta = args.theta.or(args.ustar.map(|u| env.theta(u)));
             let p = laws::predict(&env.control(), Some(&env), theta);
+            check_finite(&p, &inputs(args, planet, d))?;
             let us = p.thresholds[0].ustar_t_general_m_s.unwrap_or(f64::NAN);
             let ue = p.thresholds[1].ustar_t_general_m_s.unwrap_or(f64::NAN);
             sim.push((d * 1e6, us));
