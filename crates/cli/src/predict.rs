@@ -196,7 +196,10 @@ fn check_plot_path(path: &std::path::Path) -> Result<()> {
         );
     }
     if path.is_dir() {
-        bail!("--plot {}: is a directory; give a .png file name", path.display());
+        bail!(
+            "--plot {}: is a directory; give a .png file name",
+            path.display()
+        );
     }
     Ok(())
 }
@@ -280,7 +283,8 @@ fn run_dimensionless(args: &PredictArgs) -> Result<()> {
         &p,
         &format!(
             "--s {s:e} --ga {ga:e}{}",
-            args.theta.map_or(String::new(), |t| format!(" --theta {t:e}"))
+            args.theta
+                .map_or(String::new(), |t| format!(" --theta {t:e}"))
         ),
     )?;
     if args.json {

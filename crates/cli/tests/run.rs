@@ -152,10 +152,16 @@ fn until_then_resume_equals_the_uninterrupted_run() {
         .unwrap();
     let until = format!("{}", t_avg + 1.5);
     let (c, o, e) = run_scene(&scene, &part, &["--quiet", "--until", &until]);
-    assert_eq!(c, 0, "{o}{e}");
+    // stopped resumably: exit code 4, "interrupted" in summary.json and status.json
+    assert_eq!(c, 4, "{o}{e}");
     assert!(o.contains("--resume"), "{o}");
-    let summary = std::fs::read_to_string(part.join("summary.json")).unwrap();
-    assert!(summary.contains("\"interrupted\""), "{summary}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(part.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "interrupted", "{summary}");
+    let status: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(part.join("status.json")).unwrap()).unwrap();
+    assert_eq!(status["state"], "interrupted", "{status}");
+    assert_eq!(status["reason"], "--until reached", "{status}");
     let cut = std::fs::read_to_string(part.join("timeseries.csv")).unwrap();
     assert!(
         cut.lines().count() < series.lines().count() - 3,
@@ -163,6 +169,10 @@ fn until_then_resume_equals_the_uninterrupted_run() {
     );
     let (c, o, e) = saltus(&["run", "--resume", part.to_str().unwrap(), "--quiet"]);
     assert_eq!(c, 0, "{o}{e}");
+    // a finished run is not run again
+    let (c, o, e) = saltus(&["run", "--resume", part.to_str().unwrap(), "--quiet"]);
+    assert_eq!(c, 0, "{o}{e}");
+    assert!(e.contains("already finished; nothing to do"), "{e}");
     // the statistics samples (simulated time, Q, τ_g(0), M0) are bitwise the same
     let a = std::fs::read_to_string(full.join("timeseries.csv")).unwrap();
     let b = std::fs::read_to_string(part.join("timeseries.csv")).unwrap();
@@ -201,11 +211,13 @@ fn an_unstable_run_exits_non_zero_and_keeps_its_outputs() {
     let scene = write_scene(&dir, &bad);
     let out = dir.join("out");
     let (code, stdout, stderr) = run_scene(&scene, &out, &[]);
-    assert_ne!(code, 0, "{stdout}");
+    assert_eq!(code, 3, "{stdout}{stderr}");
     assert!(
         stderr.contains("unstable") && stderr.contains("t = "),
         "{stderr}"
     );
+    let status = std::fs::read_to_string(out.join("status.json")).unwrap();
+    assert!(status.contains("\"unstable\""), "{status}");
     let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
     assert!(summary.contains("unstable"), "{summary}");
     assert!(out.join("scene.ron").exists() && out.join("checkpoint.bin").exists());

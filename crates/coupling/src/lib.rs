@@ -101,12 +101,12 @@ pub enum CouplingError {
     },
     /// A component's own validation error (contact model, drag law, closure, grain sizes,
     /// environment), with the scene field that holds the component.
-    #[error("in scene field {field}: {source}")]
+    #[error("in scene field {field}: {error}")]
     In {
         /// Field path of the component.
         field: &'static str,
-        /// The component's error.
-        source: Box<CouplingError>,
+        /// The component's error (in the message, not a separate cause).
+        error: Box<CouplingError>,
     },
     /// Environment / unit errors.
     #[error(transparent)]

@@ -113,7 +113,16 @@ pub(crate) fn describe(text: &str, e: &ron::error::SpannedError) -> String {
     let pos = e.span.start;
     match field_at(text, pos.line, pos.col) {
         Some(path) => {
-            let hint = type_hint(&path).map_or(String::new(), |h| format!(" ({h})"));
+            // a hint of the field's type helps with values, not with misplaced fields
+            let about_fields = matches!(
+                e.code,
+                ron::Error::DuplicateStructField { .. }
+                    | ron::Error::MissingStructField { .. }
+                    | ron::Error::NoSuchStructField { .. }
+            );
+            let hint = type_hint(&path)
+                .filter(|_| !about_fields)
+                .map_or(String::new(), |h| format!(" ({h})"));
             format!("{pos}: in field {path}: {}{hint}", e.code)
         }
         None => format!("{pos}: {}", e.code),

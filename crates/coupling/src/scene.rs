@@ -401,7 +401,7 @@ impl Scene {
         let inside = |field: &'static str| {
             move |e: SceneError| SceneError::In {
                 field,
-                source: Box::new(e),
+                error: Box::new(e),
             }
         };
         self.resolve()?;
@@ -729,7 +729,7 @@ impl Scene {
         if let Some(d) = &drag {
             d.validate().map_err(|e| SceneError::In {
                 field: "flow.drag",
-                source: Box::new(e.into()),
+                error: Box::new(e.into()),
             })?;
         }
         Ok(Resolved {
@@ -744,7 +744,7 @@ impl Scene {
 fn in_environment(e: saltus_units::UnitsError) -> SceneError {
     SceneError::In {
         field: "environment",
-        source: Box::new(e.into()),
+        error: Box::new(e.into()),
     }
 }
 
