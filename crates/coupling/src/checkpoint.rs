@@ -115,6 +115,11 @@ pub fn write<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure>(
     }
     w.u64(c.snapshots);
     w.f64(sim.wall());
+    // appended last (checkpoints written before it lack it): the mixing length as of the
+    // last fluid update, so that a run resumed from its final checkpoint reports it too
+    if let Some(f) = &sim.fluid {
+        w.f64s(f.column.mixing_length());
+    }
     w.finish()
 }
 
@@ -128,6 +133,7 @@ pub struct Checkpoint {
     series: Vec<Vec<f64>>,
     bed_surface: f64,
     records: Vec<f64>,
+    mixing_length: Option<Vec<f64>>,
     clock: Clock,
 }
 
@@ -174,6 +180,7 @@ pub fn read(bytes: &[u8], scene: &Scene) -> Result<Checkpoint, CouplingError> {
     let v: Vec<f64> = (0..6).map(|_| r.f64()).collect::<Result<Vec<_>, _>>()?;
     let snapshots = r.u64()?;
     let wall_before = r.f64()?;
+    let mixing_length = if fluid.is_some() { r.f64s().ok() } else { None };
     Ok(Checkpoint {
         dem,
         fluid,
@@ -182,6 +189,7 @@ pub fn read(bytes: &[u8], scene: &Scene) -> Result<Checkpoint, CouplingError> {
         series,
         bed_surface,
         records,
+        mixing_length,
         clock: Clock {
             phase,
             t_average: v[0],
@@ -213,6 +221,9 @@ pub fn restore<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure>(
                 return Err(bad());
             }
             f.column.set_velocity(&s.u)?;
+            if let Some(l) = &ck.mixing_length {
+                f.column.set_mixing_length(l).map_err(|_| bad())?;
+            }
             f.steps_since_update = s.steps_since_update;
             let [a, b, c, d, e] = s.sums;
             f.tau_f_sum = a;

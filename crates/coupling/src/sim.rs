@@ -684,6 +684,16 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
     /// run with [`StopReason::Unstable`] naming what, where and when; the state so far stays
     /// available for output.
     pub fn run(&mut self, ctl: &mut dyn Control) -> StopReason {
+        if self.clock.phase == Phase::Done {
+            // resumed from the checkpoint written when the run ended: nothing is left to do
+            // (a step here would make the resumed run differ from the uninterrupted one)
+            let dt = self.dem.dt();
+            return if self.dem.time() >= self.clock.t_end - 0.5 * dt {
+                StopReason::Duration
+            } else {
+                StopReason::TargetError
+            };
+        }
         match self.run_inner(ctl) {
             Ok(r) => r,
             Err(e) => StopReason::Unstable(format!(

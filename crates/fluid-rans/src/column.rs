@@ -141,6 +141,19 @@ impl<C: TurbulenceClosure> Column<C> {
         self.update_mixing_length(None);
         Ok(())
     }
+    /// Replaces the mixing length at the faces as of the last step (from a checkpoint, so
+    /// that a restored column reports what the saved one did; every step recomputes it).
+    pub fn set_mixing_length(&mut self, l: &[f64]) -> Result<(), FluidError> {
+        if l.len() != self.l.len() {
+            return Err(FluidError::Invalid {
+                field: "mixing_length",
+                value: l.len() as f64,
+                allowed: "length must equal the number of faces",
+            });
+        }
+        self.l.copy_from_slice(l);
+        Ok(())
+    }
     /// Velocity at height z (linear between centres, 0 at the wall).
     #[inline]
     pub fn velocity_at(&self, z: f64) -> f64 {
