@@ -767,12 +767,19 @@ fn print_summary(report: &RunReport, stop: &StopReason, dir: &Path) {
             last.samples
         );
         let plus = saltus_units::internal::PlusConversion::new(&report.resolved.control);
+        let pm = |e: f64| {
+            if e.is_finite() {
+                format!("{e:.1e}")
+            } else {
+                "n/a".to_string()
+            }
+        };
         crate::outln!(
-            "  Q = {:.4e} +- {:.1e} rho_p d sqrt(g~ d)   (Q+ = {:.4e} +- {:.1e})",
+            "  Q = {:.4e} +- {} rho_p d sqrt(g~ d)   (Q+ = {:.4e} +- {})",
             q.q,
-            last.q.1,
+            pm(last.q.1),
             plus.mass_flux(q.q),
-            plus.mass_flux(last.q.1)
+            pm(plus.mass_flux(last.q.1))
         );
         if let Some(line) = error_history(&report.records) {
             crate::outln!("{line}");

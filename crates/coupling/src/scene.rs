@@ -200,7 +200,7 @@ pub struct DomainSpec {
     pub length: f64,
     /// Domain height H: reflective top and fluid-column top (d).
     pub height: f64,
-    /// Mobile grain layers of the bed (bed holds layers × L/d̄ mobile grains).
+    /// Mobile grain layers of the bed (≥ 1; the bed holds layers × L/d̄ mobile grains).
     pub bed_layers: f64,
     /// Grain sizes (uniform in [min, max] d; median 1).
     #[serde(default)]
@@ -209,7 +209,7 @@ pub struct DomainSpec {
     #[serde(default = "prepare")]
     pub bed: BedSource,
     /// A prepared bed counts as settled when the mean kinetic energy per mobile grain falls
-    /// below this (ρp d³ g̃ d; default 10⁻⁵, i.e. speeds ~0.006 √(g̃d): enough for a bed
+    /// below this (> 0, ρp d³ g̃ d; default 10⁻⁵, i.e. speeds ~0.006 √(g̃d): enough for a bed
     /// about to be sheared).
     #[serde(default = "settle_ke")]
     pub settle_ke: f64,
@@ -263,8 +263,8 @@ pub struct TimeSpec {
     /// Stop when the relative standard error of Q falls below this (after ≥ 50 samples).
     #[serde(default)]
     pub target_error: Option<f64>,
-    /// Stop after this much wall-clock time (s) in one invocation (a resumed run gets it
-    /// afresh).
+    /// Stop after this much wall-clock time (s) in one invocation, counted from the start
+    /// of the run (bed preparation included; a resumed run gets it afresh).
     #[serde(default)]
     pub max_wall_seconds: Option<f64>,
     /// Initial launch of surface grains; `None`: no launch.
