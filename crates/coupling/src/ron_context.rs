@@ -57,10 +57,8 @@ pub(crate) fn field_at(text: &str, line: usize, col: usize) -> Option<String> {
                 }
             }
             b'(' | b'[' | b'{' => levels.push(None),
-            b')' | b']' | b'}' => {
-                if levels.len() > 1 {
-                    levels.pop();
-                }
+            b')' | b']' | b'}' if levels.len() > 1 => {
+                levels.pop();
             }
             b if b.is_ascii_alphabetic() || b == b'_' => {
                 let start = i;

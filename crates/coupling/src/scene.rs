@@ -629,7 +629,7 @@ impl Scene {
         let mean = d.polydispersity.mean().max(1e-300);
         let est = |x: f64| {
             if x.is_finite() {
-                x.max(0.0).min(1e300)
+                x.clamp(0.0, 1e300)
             } else {
                 1e300
             }

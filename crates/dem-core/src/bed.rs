@@ -341,7 +341,7 @@ impl<M: ContactModel> Settling<M> {
         };
         let n = self.slice.min(self.chunk - into);
         self.dem.run(n, &gravity)?;
-        if self.dem.step_count() % self.chunk == 0 {
+        if self.dem.step_count().is_multiple_of(self.chunk) {
             let ke = self.ke();
             progress(self.dem.time(), ke);
             if ke < self.spec.ke_threshold {

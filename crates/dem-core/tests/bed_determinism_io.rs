@@ -315,7 +315,7 @@ fn settling_resumed_from_saved_states_equals_prepare() {
             break;
         }
         slices += 1;
-        if slices % 3 == 0 {
+        if slices.is_multiple_of(3) {
             // save and continue from a fresh DEM, as a resumed process would
             let mut w = BinWriter::new(b"TESTBED\x01");
             write_state(&mut w, &s.dem().export_state());
