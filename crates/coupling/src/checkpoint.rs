@@ -4,14 +4,45 @@
 //! uninterrupted one.
 
 use saltus_dem_core::io::{BinReader, BinWriter, read_state, write_state};
-use saltus_dem_core::{ContactModel, DemState};
+use saltus_dem_core::{ContactModel, Dem, DemState};
 use saltus_drag_laws::DragLaw;
 use saltus_fluid_rans::TurbulenceClosure;
 
 use crate::sim::{Clock, ErrorRecord, Phase, Simulation};
 use crate::{CouplingError, Scene};
 
+// version 2: the DEM state carries the rebuild reference positions and contact diagnostics
 const MAGIC: &[u8; 8] = b"SALTCKP\x02";
+const PREP_MAGIC: &[u8; 8] = b"SALTPRP\x02";
+
+/// A bed-preparation checkpoint: the scene and the settling DEM's complete state
+/// ([`crate::prepare::build_resumable`] continues from it bitwise identically).
+pub fn write_preparing<C: ContactModel>(scene: &Scene, dem: &Dem<C>) -> Vec<u8> {
+    let mut w = BinWriter::new(PREP_MAGIC);
+    w.bytes(scene.to_ron().as_bytes());
+    write_state(&mut w, &dem.export_state());
+    w.finish()
+}
+
+/// Reads a bed-preparation checkpoint and checks it belongs to `scene`.
+pub fn read_preparing(bytes: &[u8], scene: &Scene) -> Result<DemState, CouplingError> {
+    let mut r = BinReader::new(bytes, PREP_MAGIC, std::path::Path::new("bed checkpoint"))?;
+    check_scene(&mut r, scene)?;
+    Ok(read_state(&mut r)?)
+}
+
+fn check_scene(r: &mut BinReader<'_>, scene: &Scene) -> Result<(), CouplingError> {
+    let text = String::from_utf8_lossy(r.bytes()?).into_owned();
+    let saved = Scene::parse(&text)?;
+    if &saved != scene {
+        return Err(CouplingError::Invalid {
+            field: "checkpoint",
+            value: 0.0,
+            allowed: "the checkpoint was written by a different scene; resume with the run directory's own scene.ron",
+        });
+    }
+    Ok(())
+}
 
 /// Serialises the state of `sim`.
 pub fn write<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure>(
@@ -85,6 +116,11 @@ pub fn write<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure>(
     }
     w.u64(c.snapshots);
     w.f64(sim.wall());
+    // appended last (checkpoints written before it lack it): the mixing length as of the
+    // last fluid update, so that a run resumed from its final checkpoint reports it too
+    if let Some(f) = &sim.fluid {
+        w.f64s(f.column.mixing_length());
+    }
     w.finish()
 }
 
@@ -98,6 +134,7 @@ pub struct Checkpoint {
     series: Vec<Vec<f64>>,
     bed_surface: f64,
     records: Vec<f64>,
+    mixing_length: Option<Vec<f64>>,
     clock: Clock,
 }
 
@@ -113,15 +150,7 @@ struct FluidSaved {
 pub fn read(bytes: &[u8], scene: &Scene) -> Result<Checkpoint, CouplingError> {
     let path = std::path::Path::new("checkpoint");
     let mut r = BinReader::new(bytes, MAGIC, path)?;
-    let text = String::from_utf8_lossy(r.bytes()?).into_owned();
-    let saved = Scene::parse(&text)?;
-    if &saved != scene {
-        return Err(CouplingError::Invalid {
-            field: "checkpoint",
-            value: 0.0,
-            allowed: "the checkpoint was written by a different scene; resume with the run directory's own scene.ron",
-        });
-    }
+    check_scene(&mut r, scene)?;
     let dem = read_state(&mut r)?;
     let fluid = if r.u64()? == 1 {
         let u = r.f64s()?;
@@ -152,6 +181,7 @@ pub fn read(bytes: &[u8], scene: &Scene) -> Result<Checkpoint, CouplingError> {
     let v: Vec<f64> = (0..6).map(|_| r.f64()).collect::<Result<Vec<_>, _>>()?;
     let snapshots = r.u64()?;
     let wall_before = r.f64()?;
+    let mixing_length = if fluid.is_some() { r.f64s().ok() } else { None };
     Ok(Checkpoint {
         dem,
         fluid,
@@ -160,6 +190,7 @@ pub fn read(bytes: &[u8], scene: &Scene) -> Result<Checkpoint, CouplingError> {
         series,
         bed_surface,
         records,
+        mixing_length,
         clock: Clock {
             phase,
             t_average: v[0],
@@ -191,6 +222,9 @@ pub fn restore<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure>(
                 return Err(bad());
             }
             f.column.set_velocity(&s.u)?;
+            if let Some(l) = &ck.mixing_length {
+                f.column.set_mixing_length(l).map_err(|_| bad())?;
+            }
             f.refresh_table();
             f.steps_since_update = s.steps_since_update;
             let [a, b, c, d, e] = s.sums;
