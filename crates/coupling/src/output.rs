@@ -11,7 +11,7 @@ use saltus_analysis::laws;
 use saltus_analysis::plot::{Band, Figure, Series, save_panels_png};
 use saltus_analysis::stats::{Profiles, TransportQuantities, regime};
 use saltus_dem_core::{ContactModel, Grains};
-use saltus_drag_laws::DragLaw;
+use saltus_drag_laws::{DragLaw, DragModel};
 use saltus_fluid_rans::TurbulenceClosure;
 use saltus_units::internal::{PlusConversion, Scales};
 
@@ -217,6 +217,13 @@ pub fn summary(r: &RunReport, stop: &StopReason, prov: &Provenance) -> Value {
         "regime": format!("{:?}", pred.regime),
         "note": "the seed's scaling laws with the simulation fit (16, 1.6), for comparison",
     });
+    let drag = r.resolved.drag.as_ref().map_or(Value::Null, |d| drag_json(d, &c));
+    let d_star_drag = r
+        .resolved
+        .drag
+        .as_ref()
+        .and_then(|d| d_star_of_drag(d, &c))
+        .map_or(Value::Null, |v| q(v, "1"));
     let records: Vec<Value> = r
         .records
         .iter()
@@ -237,6 +244,8 @@ pub fn summary(r: &RunReport, stop: &StopReason, prov: &Provenance) -> Value {
             "rho_f": q(r.resolved.rho_f(), "rho_p"), "nu": q(r.resolved.nu(), "sqrt(g~ d^3)"),
             "tau": q(r.resolved.tau(), "rho_p g~ d"), "u_star": q(r.resolved.ustar(), "sqrt(g~ d)"),
         },
+        "drag": drag,
+        "D_star_drag": d_star_drag,
         "numerics": {
             "dt": q(r.dt, "sqrt(d/g~)"), "contact_time": q(r.contact_time, "sqrt(d/g~)"),
             "steps": r.steps, "mobile_grains": r.grains.0, "glued_grains": r.grains.1,
@@ -260,6 +269,33 @@ pub fn summary(r: &RunReport, stop: &StopReason, prov: &Provenance) -> Value {
             "Q": "rho_p d sqrt(g~ d)", "Q_err": "rho_p d sqrt(g~ d)", "Q_rel_err": "1",
             "tau_g0": "rho_p g~ d", "tau_g0_err": "rho_p g~ d", "M0": "rho_p d", "M0_err": "rho_p d"},
     })
+}
+
+/// The drag law of a run as JSON: its name, parameters and the effective Stokes coefficient
+/// Re_c at the median diameter (24/f_Kn for `RarefiedKnudsen`).
+fn drag_json(d: &DragModel, c: &saltus_units::ControlParameters) -> Value {
+    let re_c_eff = d.paper_form(1.0).re_c;
+    let (law, re_c, cd_inf, kn) = match d {
+        DragModel::Spherical(l) => ("spherical", Some(l.re_c), l.cd_inf, None),
+        DragModel::StokesOnly(l) => ("stokes_only", Some(l.re_c), 0.0, None),
+        DragModel::RarefiedKnudsen(l) => ("rarefied_knudsen", None, l.cd_inf, l.knudsen.or(c.kn)),
+    };
+    json!({
+        "law": law,
+        "re_c": re_c.map_or(Value::Null, |v| q(v, "1")),
+        "cd_inf": q(cd_inf, "1"),
+        "knudsen": kn.map_or(Value::Null, |v| q(v, "1")),
+        "re_c_effective": q(re_c_eff, "1"),
+        "note": "re_c_effective: the Stokes coefficient at the median diameter (24/f_Kn for rarefied_knudsen)",
+    })
+}
+
+/// D* for the run's drag law, √(24 s/Re_c) d⁺ with the effective Re_c at the median
+/// diameter; for `RarefiedKnudsen` (Re_c = 24/f_Kn) this is the seed's (Dgeneral)
+/// √f_Kn √s d⁺. `None` without a Stokes part (Re_c = 0).
+pub fn d_star_of_drag(d: &DragModel, c: &saltus_units::ControlParameters) -> Option<f64> {
+    let re_c = d.paper_form(1.0).re_c;
+    (re_c > 0.0).then(|| c.d_star_for_re_c(re_c))
 }
 
 /// Writes `summary.json`, the CSV files and (if the scene asks) the plots into `dir`.
@@ -531,4 +567,33 @@ pub fn write_snapshot(dir: &Path, index: u64, grains: &Grains) -> Result<String,
         },
     )?;
     Ok(name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use saltus_drag_laws::{RarefiedKnudsen, Spherical, StokesOnly};
+    use saltus_units::ControlParameters;
+
+    /// D* of the drag law: √(24 s/Re_c) d⁺ (the seed's drag experiments scale D* by
+    /// √(24/Re_c)), and (Dgeneral) √f_Kn √s d⁺ for rarefied drag.
+    #[test]
+    fn d_star_follows_the_drag_law() {
+        let mut c = ControlParameters::new(2000.0, 10.0).unwrap();
+        let std = c.d_star();
+        let sph = |re_c| DragModel::Spherical(Spherical { re_c, cd_inf: 0.0 });
+        assert!((d_star_of_drag(&sph(24.0), &c).unwrap() - std).abs() < 1e-12 * std);
+        assert!((d_star_of_drag(&sph(6.0), &c).unwrap() - 2.0 * std).abs() < 1e-12 * std);
+        assert!((d_star_of_drag(&sph(96.0), &c).unwrap() - 0.5 * std).abs() < 1e-12 * std);
+        assert_eq!(d_star_of_drag(&sph(0.0), &c), None);
+        let stokes = DragModel::StokesOnly(StokesOnly { re_c: 24.0 });
+        assert!((d_star_of_drag(&stokes, &c).unwrap() - std).abs() < 1e-12 * std);
+        c.kn = Some(1.5);
+        let rar = DragModel::RarefiedKnudsen(RarefiedKnudsen::new(1.5, 0.5));
+        let want = c.d_star_rarefied();
+        assert!((d_star_of_drag(&rar, &c).unwrap() - want).abs() < 1e-12 * want);
+        let j = drag_json(&rar, &c);
+        assert_eq!(j["law"], "rarefied_knudsen");
+        assert_eq!(j["knudsen"]["value"], 1.5);
+    }
 }
