@@ -6,6 +6,8 @@
 
 use serde::Serialize;
 
+pub mod kinematics;
+
 use saltus_units::{ControlParameters, Environment};
 
 /// Parameters (D*_min, u⁺_{*t,min}) of the cessation-threshold law (Ut).
