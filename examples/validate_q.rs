@@ -169,6 +169,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     dashed: false,
                     markers: true,
                     color: Some(0),
+                    y_errors: Vec::new(),
                 },
                 Series {
                     label: "seed (Q), (16, 1.6)".into(),
@@ -176,6 +177,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     dashed: true,
                     markers: false,
                     color: Some(1),
+                    y_errors: Vec::new(),
                 },
                 Series {
                     label: "seed (Qgeneral), (16, 1.6)".into(),
@@ -183,6 +185,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     dashed: false,
                     markers: false,
                     color: Some(2),
+                    y_errors: Vec::new(),
                 },
             ],
             bands: Vec::new(),
@@ -197,6 +200,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     dashed: false,
                     markers: false,
                     color: Some(0),
+                    y_errors: Vec::new(),
                 }),
         );
         fig.save_png(&out.join(format!("q_{}.png", case.name)), (800, 560))?;

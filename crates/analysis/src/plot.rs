@@ -1,4 +1,5 @@
-//! Small figure API over plotters (pure Rust backends, vendored DejaVu Sans font).
+//! Small figure API over plotters (pure Rust backends, vendored DejaVu Sans font): PNG and
+//! SVG.
 
 use std::path::Path;
 use std::sync::Once;
@@ -35,6 +36,18 @@ pub struct Series {
     pub markers: bool,
     /// Colour index into the palette (default: the series' position).
     pub color: Option<usize>,
+    /// Symmetric vertical error bars, one per point (empty: none; NaN: none for that point).
+    pub y_errors: Vec<f64>,
+}
+
+impl Series {
+    /// The error of point `k` if it has a finite, positive one.
+    fn error(&self, k: usize) -> Option<f64> {
+        self.y_errors
+            .get(k)
+            .copied()
+            .filter(|e| e.is_finite() && *e > 0.0)
+    }
 }
 
 /// A shaded band (x, low, high), e.g. an error band.
@@ -113,8 +126,12 @@ impl Figure {
             }
         };
         for s in &self.series {
-            for &(x, y) in &s.points {
+            for (k, &(x, y)) in s.points.iter().enumerate() {
                 add(x, y);
+                if let Some(e) = s.error(k) {
+                    add(x, y + e);
+                    add(x, y - e);
+                }
             }
         }
         for b in &self.bands {
@@ -207,6 +224,17 @@ impl Figure {
         for (k, s) in self.series.iter().enumerate() {
             let c = COLORS[s.color.unwrap_or(k) % COLORS.len()];
             let style = c.stroke_width(2);
+            if !s.y_errors.is_empty() {
+                let log_y = self.log_y;
+                chart
+                    .draw_series(s.points.iter().enumerate().filter_map(|(k, &(x, y))| {
+                        let e = s.error(k)?;
+                        // on a log axis a bar reaching below zero is cut at y/10
+                        let lo = if log_y && y - e <= 0.0 { y / 10.0 } else { y - e };
+                        Some(PathElement::new(vec![(x, lo), (x, y + e)], c.stroke_width(1)))
+                    }))
+                    .map_err(plot_err)?;
+            }
             let elem = if s.markers {
                 chart
                     .draw_series(s.points.iter().map(|&p| Circle::new(p, 3, c.filled())))
@@ -243,6 +271,31 @@ impl Figure {
     pub fn save_png(&self, path: &Path, size: (u32, u32)) -> Result<(), AnalysisError> {
         save_panels_png(std::slice::from_ref(self), 1, path, size)
     }
+
+    /// Saves one chart as SVG.
+    pub fn save_svg(&self, path: &Path, size: (u32, u32)) -> Result<(), AnalysisError> {
+        save_panels_svg(std::slice::from_ref(self), 1, path, size)
+    }
+}
+
+/// Saves several charts in a grid with `columns` columns as one SVG (size per panel).
+pub fn save_panels_svg(
+    figures: &[Figure],
+    columns: usize,
+    path: &Path,
+    panel: (u32, u32),
+) -> Result<(), AnalysisError> {
+    let columns = columns.max(1);
+    let rows = figures.len().div_ceil(columns);
+    let root = SVGBackend::new(path, (panel.0 * columns as u32, panel.1 * rows as u32))
+        .into_drawing_area();
+    root.fill(&WHITE).map_err(plot_err)?;
+    let areas = root.split_evenly((rows, columns));
+    for (f, a) in figures.iter().zip(areas.iter()) {
+        f.draw_on(a)?;
+    }
+    root.present().map_err(plot_err)?;
+    Ok(())
 }
 
 /// Saves several charts in a grid with `columns` columns as one PNG (size per panel).
