@@ -111,6 +111,7 @@ impl Control for Cli {
         saltus_dem_core::io::write_atomic(&self.dir.join("checkpoint.bin"), bytes)?;
         // outputs so far, so that killing the run loses at most one checkpoint interval
         write_all(&self.dir, report, &StopReason::Running, &self.prov)?;
+        write_status(&self.dir, "running", "checkpoint", report.time);
         self.last_checkpoint = Instant::now();
         Ok(())
     }
@@ -135,17 +136,76 @@ fn stop_text(stop: &StopReason) -> &'static str {
     }
 }
 
-/// Runs `saltus run`.
+/// `status.json` of a run directory (the run-directory contract), written atomically.
+fn write_status(dir: &Path, state: &str, reason: &str, sim_time: f64) {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_string())
+        .unwrap_or_else(|_| "unknown".into());
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64());
+    let v = serde_json::json!({
+        "state": state, "reason": reason,
+        "sim_time": if sim_time.is_finite() { serde_json::json!(sim_time) } else { serde_json::Value::Null },
+        "updated_unix": now, "pid": std::process::id(), "host": host,
+        "saltus_version": env!("CARGO_PKG_VERSION"),
+    });
+    if let Err(e) = saltus_dem_core::io::write_atomic(
+        &dir.join("status.json"),
+        serde_json::to_string_pretty(&v).unwrap_or_default().as_bytes(),
+    ) {
+        eprintln!("warning: writing {}: {e}", dir.join("status.json").display());
+    }
+}
+
+/// The terminal state of a run directory from its status.json (or, lacking it, its
+/// summary.json): `Some("finished" | "unstable")` if there is nothing left to do.
+fn terminal_state(dir: &Path) -> Option<String> {
+    let read = |f: &str, key: &str| -> Option<String> {
+        let text = std::fs::read_to_string(dir.join(f)).ok()?;
+        let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+        v.get(key)?.as_str().map(str::to_string)
+    };
+    let state = if dir.join("status.json").exists() {
+        read("status.json", "state")
+    } else {
+        read("summary.json", "status")
+    }?;
+    matches!(state.as_str(), "finished" | "unstable").then_some(state)
+}
+
+/// Runs `saltus run`; exits 3 when the run went unstable and 4 when it stopped resumably
+/// (--until, wall-clock limit); an error (exit 1) is recorded in status.json.
 pub fn run(args: &RunArgs) -> Result<()> {
+    if let Some(dir) = &args.resume
+        && let Some(state) = terminal_state(dir)
+    {
+        eprintln!("{}: already {state}; nothing to do", dir.display());
+        std::process::exit(if state == "unstable" { 3 } else { 0 });
+    }
+    let result = run_inner(args);
+    if let (Err(e), Some(dir)) = (&result, &args.resume) {
+        write_status(dir, "failed", &format!("{e:#}"), f64::NAN);
+    }
+    result
+}
+
+fn run_inner(args: &RunArgs) -> Result<()> {
     let (scene, dir, checkpoint) = match &args.resume {
         Some(dir) => {
             let text = std::fs::read_to_string(dir.join("scene.ron"))
                 .with_context(|| format!("reading {}", dir.join("scene.ron").display()))?;
             let scene = Scene::parse(&text)
                 .with_context(|| format!("in {}", dir.join("scene.ron").display()))?;
-            let bytes = std::fs::read(dir.join("checkpoint.bin"))
-                .with_context(|| format!("reading {}", dir.join("checkpoint.bin").display()))?;
-            (scene, dir.clone(), Some(bytes))
+            // no checkpoint yet: start the run from the directory's scene.ron
+            let bytes = if dir.join("checkpoint.bin").exists() {
+                Some(std::fs::read(dir.join("checkpoint.bin")).with_context(|| {
+                    format!("reading {}", dir.join("checkpoint.bin").display())
+                })?)
+            } else {
+                None
+            };
+            (scene, dir.clone(), bytes)
         }
         None => {
             let scene = match &args.scene {
@@ -165,6 +225,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         .scene
         .as_ref()
         .and_then(|p| p.parent().map(Path::to_path_buf))
+        .or_else(|| args.resume.clone())
         .unwrap_or_else(|| PathBuf::from("."));
     let quiet = args.quiet;
     let mut sim = match &checkpoint {
@@ -198,10 +259,13 @@ pub fn run(args: &RunArgs) -> Result<()> {
                 res.nu(),
                 res.rho_f()
             );
-            saltus_dem_core::io::write_atomic(
-                &dir.join("scene.ron"),
-                format!("{header}{}\n", scene.to_ron()).as_bytes(),
-            )?;
+            if args.resume.is_none() {
+                saltus_dem_core::io::write_atomic(
+                    &dir.join("scene.ron"),
+                    format!("{header}{}\n", scene.to_ron()).as_bytes(),
+                )?;
+            }
+            write_status(&dir, "running", "started", 0.0);
             if !quiet {
                 eprintln!(
                     "preparing the bed ({} d x {} layers) ...",
@@ -264,6 +328,12 @@ pub fn run(args: &RunArgs) -> Result<()> {
     // the final checkpoint lets a finished run be extended or inspected
     saltus_dem_core::io::write_atomic(&dir.join("checkpoint.bin"), &sim.checkpoint_bytes())?;
     write_all(&dir, &report, &stop, &prov)?;
+    let (state, code) = match &stop {
+        StopReason::Unstable(_) => ("unstable", 3),
+        StopReason::Interrupted | StopReason::WallClock => ("interrupted", 4),
+        _ => ("finished", 0),
+    };
+    write_status(&dir, state, stop_text(&stop), report.time);
     let last = &report.last;
     if let Some(q) = &report.quantities {
         crate::outln!(
@@ -316,10 +386,13 @@ pub fn run(args: &RunArgs) -> Result<()> {
         crate::outln!("  continue with: saltus run --resume {}", dir.display());
     }
     if let StopReason::Unstable(what) = stop {
-        bail!(
-            "the run went unstable: {what}; outputs up to that point are in {}",
+        eprintln!(
+            "error: the run went unstable: {what}; outputs up to that point are in {}",
             dir.display()
         );
+    }
+    if code != 0 {
+        std::process::exit(code);
     }
     Ok(())
 }

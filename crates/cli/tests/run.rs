@@ -152,7 +152,8 @@ fn until_then_resume_equals_the_uninterrupted_run() {
         .unwrap();
     let until = format!("{}", t_avg + 1.5);
     let (c, o, e) = run_scene(&scene, &part, &["--quiet", "--until", &until]);
-    assert_eq!(c, 0, "{o}{e}");
+    // exit 4: stopped resumably (the run-directory contract)
+    assert_eq!(c, 4, "{o}{e}");
     assert!(o.contains("--resume"), "{o}");
     let summary = std::fs::read_to_string(part.join("summary.json")).unwrap();
     assert!(summary.contains("\"interrupted\""), "{summary}");
