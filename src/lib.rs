@@ -13,11 +13,13 @@
 //! | [`fluid`] | `saltus-fluid-rans` | the 1D RANS column and [`fluid::TurbulenceClosure`]s |
 //! | [`dem`] | `saltus-dem-core` | the quasi-2D DEM and [`dem::ContactModel`]s |
 //! | [`coupling`] | `saltus-coupling` | scenes, the coupled DEM–RANS simulation |
-//! | [`analysis`] | `saltus-analysis` | scaling laws, statistics, fits, plots |
+//! | [`analysis`] | `saltus-analysis` | scaling laws, statistics, fits, plots, campaign analysis |
+//! | [`campaigns`] | `saltus-campaigns` | campaigns of runs: expansion, sizing, local and Slurm execution |
 //!
 //! Internal units everywhere: median diameter `d = 1`, buoyancy-reduced gravity `g̃ = 1`,
 //! grain density `ρp = 1` (see `saltus_units::internal`).
 pub use saltus_analysis as analysis;
+pub use saltus_campaigns as campaigns;
 pub use saltus_coupling as coupling;
 pub use saltus_dem_core as dem;
 pub use saltus_drag_laws as drag;

@@ -124,7 +124,7 @@ pub fn length_for_grains_in_flight(n: f64, theta: f64, theta_t: f64) -> f64 {
 }
 
 /// Everything above for one condition.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Kinematics {
     /// Predicted threshold Θ_t ((Utgeneral), (16, 1.6)).
     pub theta_t: f64,
