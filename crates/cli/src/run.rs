@@ -152,9 +152,14 @@ fn write_status(dir: &Path, state: &str, reason: &str, sim_time: f64) {
     });
     if let Err(e) = saltus_dem_core::io::write_atomic(
         &dir.join("status.json"),
-        serde_json::to_string_pretty(&v).unwrap_or_default().as_bytes(),
+        serde_json::to_string_pretty(&v)
+            .unwrap_or_default()
+            .as_bytes(),
     ) {
-        eprintln!("warning: writing {}: {e}", dir.join("status.json").display());
+        eprintln!(
+            "warning: writing {}: {e}",
+            dir.join("status.json").display()
+        );
     }
 }
 
@@ -198,13 +203,14 @@ fn run_inner(args: &RunArgs) -> Result<()> {
             let scene = Scene::parse(&text)
                 .with_context(|| format!("in {}", dir.join("scene.ron").display()))?;
             // no checkpoint yet: start the run from the directory's scene.ron
-            let bytes = if dir.join("checkpoint.bin").exists() {
-                Some(std::fs::read(dir.join("checkpoint.bin")).with_context(|| {
-                    format!("reading {}", dir.join("checkpoint.bin").display())
-                })?)
-            } else {
-                None
-            };
+            let bytes =
+                if dir.join("checkpoint.bin").exists() {
+                    Some(std::fs::read(dir.join("checkpoint.bin")).with_context(|| {
+                        format!("reading {}", dir.join("checkpoint.bin").display())
+                    })?)
+                } else {
+                    None
+                };
             (scene, dir.clone(), bytes)
         }
         None => {
