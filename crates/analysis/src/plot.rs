@@ -230,8 +230,15 @@ impl Figure {
                     .draw_series(s.points.iter().enumerate().filter_map(|(k, &(x, y))| {
                         let e = s.error(k)?;
                         // on a log axis a bar reaching below zero is cut at y/10
-                        let lo = if log_y && y - e <= 0.0 { y / 10.0 } else { y - e };
-                        Some(PathElement::new(vec![(x, lo), (x, y + e)], c.stroke_width(1)))
+                        let lo = if log_y && y - e <= 0.0 {
+                            y / 10.0
+                        } else {
+                            y - e
+                        };
+                        Some(PathElement::new(
+                            vec![(x, lo), (x, y + e)],
+                            c.stroke_width(1),
+                        ))
                     }))
                     .map_err(plot_err)?;
             }

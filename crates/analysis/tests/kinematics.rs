@@ -47,7 +47,10 @@ fn threshold_and_hop_height_match_the_seed_law_table() {
         let ds = d_star(s, ga);
         let t = threshold_theta(s, ga, ds);
         let h = hop_height(s, ga, ds);
-        assert!((t / theta_t - 1.0).abs() < 0.1, "s {s} Ga {ga}: Theta_t {t}");
+        assert!(
+            (t / theta_t - 1.0).abs() < 0.1,
+            "s {s} Ga {ga}: Theta_t {t}"
+        );
         assert!((h / hop - 1.0).abs() < 0.05, "s {s} Ga {ga}: hop {h}");
     }
 }

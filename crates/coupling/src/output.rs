@@ -217,7 +217,11 @@ pub fn summary(r: &RunReport, stop: &StopReason, prov: &Provenance) -> Value {
         "regime": format!("{:?}", pred.regime),
         "note": "the seed's scaling laws with the simulation fit (16, 1.6), for comparison",
     });
-    let drag = r.resolved.drag.as_ref().map_or(Value::Null, |d| drag_json(d, &c));
+    let drag = r
+        .resolved
+        .drag
+        .as_ref()
+        .map_or(Value::Null, |d| drag_json(d, &c));
     let d_star_drag = r
         .resolved
         .drag
