@@ -10,9 +10,12 @@
 //! * [`stats`]: the seed's layer averages, transport rate, grain-borne stresses, bed surface,
 //!   loads and velocities, regime, and batch-means errors of correlated time series;
 //! * [`vtk`]: particle snapshots for ParaView;
-//! * [`plot`]: PNG figures without system libraries.
+//! * [`plot`]: PNG and SVG figures without system libraries;
+//! * [`campaign`]: campaign analysis from run summaries: per-condition thresholds from
+//!   eq. (taug) and from Q(Θ), regimes, tables and figures.
 #![warn(missing_docs)]
 
+pub mod campaign;
 pub mod fit;
 pub mod laws;
 pub mod plot;

@@ -1,0 +1,1091 @@
+//! Campaign analysis as functions of run summaries (no simulation needed): each run's
+//! `summary.json` is read into a compact [`RunRecord`]; runs are grouped per condition
+//! (s, Ga, Kn, drag law); per condition the cessation threshold is extrapolated two ways —
+//! τ_t from the seed's eq. (taug), τ_g(0) = τ − τ_t, and Θ_t from Q(Θ) with the law's form
+//! Q = c1(u*² − u*t²) + c2(u*² − u*t²)² — and the regime is read from the hop height at the
+//! threshold. Tables (CSV, JSON) and figures (PNG, SVG) follow.
+//!
+//! Internal units (d = g̃ = ρp = 1): τ = Θ, u* = √(sΘ), Q in ρp d √(g̃d); "+" units use
+//! ρp, g̃, ν: u*⁺ = √(Θ s d⁺), and s^{-1/3} Q⁺/d⁺^{3/2} = s^{-1/3} Q.
+//!
+//! **Which runs enter the fits.** A run is used when it finished (`status` "finished"),
+//! reports Q and τ_g(0), is not flagged "never stationary" (`equilibration.stationary`
+//! false) and its transport did not cease. Transport counts as **ceased** when the summary
+//! says so (`transport_ceased` true), or Q ≤ 2 σ_Q (consistent with 0), or the mean Q of the
+//! last quarter of the averaging window is below [`CEASED_FRACTION`] of the window's mean
+//! (read from the running means in `error_vs_time`). Eq. (taug) holds for continuous
+//! transport only: a resting bed carries the whole stress (τ_g(0) ≈ τ) and would drag τ_t
+//! to 0.
+//!
+//! **Fits.** Slope fixed at 1 (the seed's method): τ_t = Σ w_i (τ_i − τ_g,i(0))/Σ w_i with
+//! w_i = 1/σ_i² from each run's batch-means error of τ_g(0) (unweighted when an error is
+//! missing), standard error √(1/Σw) × max(1, √χ²_red). Slope free (a diagnostic):
+//! τ_g(0) = a + b τ by weighted least squares, τ_t = −a/b, covariance (XᵀWX)⁻¹ ×
+//! max(1, χ²_red), delta method for τ_t. Θ_t from Q(Θ): `fit::fit_threshold` on (u*, Q)
+//! (≥ 3 runs; errors with ≥ 4). The two estimates **disagree** when they differ by more than
+//! [`DISAGREE_SIGMAS`] combined standard errors.
+//!
+//! **Regime** (the seed's criterion near the threshold, not at the run's Θ): the hop height
+//! (v_z²)‾/g̃ and the transport-layer thickness z̄ of the used runs, extrapolated linearly in
+//! Θ to the condition's Θ_t (τ fit, else Q fit, else the (Utgeneral) prediction; a single
+//! run's value when there is one); bedload if (v_z²)‾_t/g̃ < d, saltation otherwise.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+
+use crate::AnalysisError;
+use crate::fit::fit_threshold;
+use crate::laws::{ThresholdLaw, f_s};
+use crate::plot::{Figure, Series};
+
+/// Transport counts as ceased when the last quarter's mean Q is below this fraction of the
+/// window's mean.
+pub const CEASED_FRACTION: f64 = 0.1;
+
+/// The two threshold estimates disagree beyond this many combined standard errors.
+pub const DISAGREE_SIGMAS: f64 = 2.0;
+
+/// A value with its standard error (if known).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ValueErr {
+    /// Value.
+    pub value: f64,
+    /// Standard error.
+    pub error: Option<f64>,
+}
+
+/// A run's drag law as its summary reports it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DragInfo {
+    /// Law name (spherical, stokes_only, rarefied_knudsen).
+    pub law: String,
+    /// Re_c parameter (None for rarefied).
+    pub re_c: Option<f64>,
+    /// C_d∞.
+    pub cd_inf: f64,
+    /// Knudsen number (rarefied).
+    pub knudsen: Option<f64>,
+    /// Effective Re_c at the median diameter.
+    pub re_c_effective: f64,
+}
+
+impl DragInfo {
+    /// A short label, e.g. `spherical(Re_c=24, Cd_inf=0.5)`.
+    pub fn label(&self) -> String {
+        match self.law.as_str() {
+            "rarefied_knudsen" => format!(
+                "rarefied_knudsen(Kn={}, Cd_inf={})",
+                self.knudsen.unwrap_or(f64::NAN),
+                self.cd_inf
+            ),
+            "stokes_only" => format!("stokes_only(Re_c={})", self.re_c.unwrap_or(f64::NAN)),
+            _ => format!(
+                "{}(Re_c={}, Cd_inf={})",
+                self.law,
+                self.re_c.unwrap_or(f64::NAN),
+                self.cd_inf
+            ),
+        }
+    }
+}
+
+/// The compact record of one run, read from its `summary.json` (internal units). Fields a
+/// summary lacks are `None`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunRecord {
+    /// Run id.
+    pub id: String,
+    /// Summary status: finished, unstable, running (partial outputs).
+    pub status: String,
+    /// Density ratio s.
+    pub s: f64,
+    /// Galileo number Ga.
+    pub ga: f64,
+    /// Shields number Θ (= τ).
+    pub theta: f64,
+    /// Knudsen number.
+    pub kn: Option<f64>,
+    /// d⁺.
+    pub d_plus: f64,
+    /// The drag law (`None`: not reported, assumed the standard Re_c = 24).
+    pub drag: Option<DragInfo>,
+    /// D* of the drag law (√(24 s/Re_c) d⁺).
+    pub d_star: f64,
+    /// Seed.
+    pub seed: Option<u64>,
+    /// Transport rate Q (ρp d √(g̃d)).
+    pub q: Option<ValueErr>,
+    /// τ_g(0) (ρp g̃ d).
+    pub tau_g0: Option<ValueErr>,
+    /// M0 (ρp d).
+    pub m0: Option<f64>,
+    /// Hop height (v_z²)‾/g̃ (d).
+    pub hop_height: Option<f64>,
+    /// Transport-layer thickness z̄ (d).
+    pub z_bar: Option<f64>,
+    /// Mean Q over the last quarter of the averaging window.
+    pub q_last_quarter: Option<f64>,
+    /// Averaging time (√(d/g̃)).
+    pub averaged: Option<f64>,
+    /// `equilibration.stationary`.
+    pub stationary: Option<bool>,
+    /// `transport_ceased` as the summary reports it.
+    pub ceased_reported: Option<bool>,
+}
+
+fn num(v: &Value, path: &[&str]) -> Option<f64> {
+    let mut x = v;
+    for p in path {
+        x = x.get(p)?;
+    }
+    x.as_f64()
+}
+
+impl RunRecord {
+    /// Reads the record of run `id` from its summary JSON. Errors only when the condition
+    /// (s, Ga, Θ) is missing; every other field is optional.
+    pub fn from_summary(id: &str, v: &Value) -> Result<Self, AnalysisError> {
+        let need = |name: &'static str| {
+            num(v, &["condition", name, "value"]).ok_or(AnalysisError::Invalid {
+                field: name,
+                value: f64::NAN,
+                allowed: "summary.json must give condition.<name>.value",
+            })
+        };
+        let s = need("s")?;
+        let ga = need("Ga")?;
+        let theta = need("Theta")?;
+        let kn = num(v, &["condition", "Kn", "value"]);
+        let d_plus = num(v, &["condition", "d_plus", "value"]).unwrap_or((ga * ga / s).cbrt());
+        let drag = v.get("drag").filter(|d| d.is_object()).map(|d| DragInfo {
+            law: d["law"].as_str().unwrap_or("unknown").to_string(),
+            re_c: num(d, &["re_c", "value"]),
+            cd_inf: num(d, &["cd_inf", "value"]).unwrap_or(f64::NAN),
+            knudsen: num(d, &["knudsen", "value"]),
+            re_c_effective: num(d, &["re_c_effective", "value"]).unwrap_or(24.0),
+        });
+        let d_star = num(v, &["D_star_drag", "value"])
+            .or_else(|| {
+                drag.as_ref()
+                    .map(|d| (24.0 * s / d.re_c_effective).sqrt() * d_plus)
+            })
+            .unwrap_or(s.sqrt() * d_plus);
+        let ve = |name: &str| -> Option<ValueErr> {
+            let r = v.get("results")?.get(name)?;
+            Some(ValueErr {
+                value: r.get("value")?.as_f64()?,
+                error: r.get("error").and_then(Value::as_f64),
+            })
+        };
+        let res = |name: &str| num(v, &["results", name, "value"]);
+        // mean Q of the last quarter of the window from the running means:
+        // (Q_end T_end − Q_a T_a)/(T_end − T_a) with T_a the record nearest to 3/4 T_end
+        let q_last_quarter = v
+            .get("error_vs_time")
+            .and_then(Value::as_array)
+            .and_then(|recs| {
+                let pts: Vec<(f64, f64)> = recs
+                    .iter()
+                    .filter_map(|r| Some((r.get("averaged")?.as_f64()?, r.get("Q")?.as_f64()?)))
+                    .filter(|(t, q)| *t > 0.0 && q.is_finite())
+                    .collect();
+                let &(t_end, q_end) = pts.last()?;
+                let &(t_a, q_a) = pts.iter().min_by(|a, b| {
+                    (a.0 - 0.75 * t_end)
+                        .abs()
+                        .total_cmp(&(b.0 - 0.75 * t_end).abs())
+                })?;
+                (t_end - t_a > 0.05 * t_end).then(|| (q_end * t_end - q_a * t_a) / (t_end - t_a))
+            });
+        Ok(RunRecord {
+            id: id.to_string(),
+            status: v["status"].as_str().unwrap_or("unknown").to_string(),
+            s,
+            ga,
+            theta,
+            kn,
+            d_plus,
+            drag,
+            d_star,
+            seed: v["scene"]["seed"].as_u64(),
+            q: ve("Q"),
+            tau_g0: ve("tau_g0"),
+            m0: res("M0"),
+            hop_height: res("hop_height"),
+            z_bar: res("z_bar"),
+            q_last_quarter,
+            averaged: num(v, &["time", "averaged", "value"]),
+            stationary: v
+                .get("equilibration")
+                .and_then(|e| e.get("stationary"))
+                .and_then(Value::as_bool),
+            ceased_reported: v
+                .get("transport_ceased")
+                .or_else(|| v.get("results").and_then(|r| r.get("transport_ceased")))
+                .and_then(Value::as_bool),
+        })
+    }
+
+    /// The condition this run belongs to.
+    pub fn condition_key(&self) -> String {
+        format!(
+            "s={} Ga={} Kn={} drag={}",
+            self.s,
+            self.ga,
+            self.kn.map_or("-".to_string(), |k| format!("{k}")),
+            self.drag
+                .as_ref()
+                .map_or("unknown (Re_c=24 assumed)".to_string(), DragInfo::label)
+        )
+    }
+
+    /// Whether transport ceased (see the module documentation), with the reason.
+    pub fn ceased(&self) -> Option<String> {
+        if self.ceased_reported == Some(true) {
+            return Some("the summary reports transport_ceased".into());
+        }
+        let q = self.q?;
+        if q.value <= 0.0 {
+            return Some(format!("Q = {:.3e} <= 0", q.value));
+        }
+        if let Some(e) = q.error
+            && q.value <= 2.0 * e
+        {
+            return Some(format!(
+                "Q = {:.3e} is within 2 sigma ({e:.3e}) of 0",
+                q.value
+            ));
+        }
+        if let Some(l) = self.q_last_quarter
+            && l < CEASED_FRACTION * q.value
+        {
+            return Some(format!(
+                "Q of the last quarter {l:.3e} < {CEASED_FRACTION} x mean {:.3e}",
+                q.value
+            ));
+        }
+        None
+    }
+}
+
+/// The records file (`records.json`): compact records of a campaign's runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Records {
+    /// Always "saltus-run-records".
+    pub format: String,
+    /// Format version (1).
+    pub version: u32,
+    /// The records.
+    pub records: Vec<RunRecord>,
+}
+
+impl Records {
+    /// Wraps records.
+    pub fn new(records: Vec<RunRecord>) -> Self {
+        Self {
+            format: "saltus-run-records".into(),
+            version: 1,
+            records,
+        }
+    }
+    /// Parses a records file.
+    pub fn parse(text: &str) -> Result<Self, AnalysisError> {
+        let r: Records = serde_json::from_str(text).map_err(|e| AnalysisError::Csv {
+            line: e.line() as u64,
+            reason: format!("not a saltus records file: {e}"),
+        })?;
+        if r.format != "saltus-run-records" || r.version != 1 {
+            return Err(AnalysisError::Csv {
+                line: 0,
+                reason: format!(
+                    "format '{}' version {}: expected saltus-run-records version 1",
+                    r.format, r.version
+                ),
+            });
+        }
+        Ok(r)
+    }
+}
+
+/// A fitted threshold, in internal and "+" units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Threshold {
+    /// Θ_t = τ_t (internal units).
+    pub theta_t: f64,
+    /// Its standard error.
+    pub theta_t_err: Option<f64>,
+    /// u*t⁺ = √(Θ_t s d⁺).
+    pub ustar_t_plus: f64,
+    /// Its standard error.
+    pub ustar_t_plus_err: Option<f64>,
+}
+
+impl Threshold {
+    fn of(theta_t: f64, err: Option<f64>, s: f64, d_plus: f64) -> Self {
+        let u = (theta_t.max(0.0) * s * d_plus).sqrt();
+        Self {
+            theta_t,
+            theta_t_err: err,
+            ustar_t_plus: u,
+            ustar_t_plus_err: err
+                .filter(|_| theta_t > 0.0)
+                .map(|e| u * e / (2.0 * theta_t)),
+        }
+    }
+}
+
+/// The free-slope diagnostic fit τ_g(0) = a + b τ.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FreeSlope {
+    /// Slope b (1 in eq. (taug)).
+    pub slope: f64,
+    /// Its standard error.
+    pub slope_err: Option<f64>,
+    /// Intercept a (ρp g̃ d).
+    pub intercept: f64,
+    /// The threshold −a/b.
+    pub threshold: Threshold,
+}
+
+/// One condition's results.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ConditionResult {
+    /// The condition key.
+    pub key: String,
+    /// s.
+    pub s: f64,
+    /// Ga.
+    pub ga: f64,
+    /// Kn.
+    pub kn: Option<f64>,
+    /// Drag label.
+    pub drag: String,
+    /// d⁺.
+    pub d_plus: f64,
+    /// D* of the drag law.
+    pub d_star: f64,
+    /// Runs of the condition.
+    pub runs: usize,
+    /// Runs used in the fits.
+    pub used: usize,
+    /// Runs whose transport ceased.
+    pub ceased: usize,
+    /// τ_t from eq. (taug), slope 1.
+    pub tau_fit: Option<Threshold>,
+    /// The free-slope diagnostic.
+    pub free_slope: Option<FreeSlope>,
+    /// Θ_t from Q(Θ).
+    pub q_fit: Option<Threshold>,
+    /// `Some(true)` when the two estimates disagree beyond their errors.
+    pub disagree: Option<bool>,
+    /// The (Utgeneral) (16, 1.6) prediction for this D*.
+    pub predicted: Threshold,
+    /// Hop height at the threshold (d).
+    pub hop_height_t: Option<f64>,
+    /// Transport-layer thickness at the threshold (d).
+    pub z_bar_t: Option<f64>,
+    /// "saltation", "bedload", or "unknown".
+    pub regime: String,
+    /// How the regime was obtained.
+    pub regime_basis: String,
+}
+
+/// One run's verdict.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunVerdict {
+    /// Run id.
+    pub id: String,
+    /// Its condition key.
+    pub condition: String,
+    /// Used in the fits.
+    pub used: bool,
+    /// Transport ceased (with why).
+    pub ceased: Option<String>,
+    /// Why it is not used (if not).
+    pub excluded: Option<String>,
+    /// The run's own regime at its Θ (hop height vs d).
+    pub regime: Option<String>,
+}
+
+/// A campaign's analysis.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CampaignAnalysis {
+    /// Per condition, sorted by s, Ga, Kn, drag.
+    pub conditions: Vec<ConditionResult>,
+    /// Per run, in record order.
+    pub runs: Vec<RunVerdict>,
+}
+
+/// Weighted linear fit y = a + b x; returns (a, b, cov matrix [[aa, ab], [ab, bb]]).
+fn wls_line(x: &[f64], y: &[f64], w: &[f64]) -> Option<(f64, f64, [[f64; 2]; 2])> {
+    let n = x.len();
+    if n < 2 {
+        return None;
+    }
+    let sw: f64 = w.iter().sum();
+    let sx: f64 = w.iter().zip(x).map(|(w, x)| w * x).sum();
+    let sy: f64 = w.iter().zip(y).map(|(w, y)| w * y).sum();
+    let sxx: f64 = w.iter().zip(x).map(|(w, x)| w * x * x).sum();
+    let sxy: f64 = (0..n).map(|i| w[i] * x[i] * y[i]).sum();
+    let det = sw * sxx - sx * sx;
+    if !(det.abs() > 1e-300) || det.abs() < 1e-12 * sw * sxx {
+        return None;
+    }
+    let b = (sw * sxy - sx * sy) / det;
+    let a = (sy - b * sx) / sw;
+    let chi2: f64 = (0..n).map(|i| w[i] * (y[i] - a - b * x[i]).powi(2)).sum();
+    let scale = if n > 2 {
+        (chi2 / (n - 2) as f64).max(1.0)
+    } else {
+        1.0
+    };
+    let cov = [
+        [sxx / det * scale, -sx / det * scale],
+        [-sx / det * scale, sw / det * scale],
+    ];
+    Some((a, b, cov))
+}
+
+/// The fits of one condition's runs (module documentation).
+pub fn fit_condition(
+    runs: &[&RunRecord],
+) -> (Option<Threshold>, Option<FreeSlope>, Option<Threshold>) {
+    let Some(first) = runs.first() else {
+        return (None, None, None);
+    };
+    let (s, d_plus) = (first.s, first.d_plus);
+    let pts: Vec<(f64, f64, Option<f64>)> = runs
+        .iter()
+        .filter_map(|r| r.tau_g0.map(|t| (r.theta, t.value, t.error)))
+        .collect();
+    let weighted = !pts.is_empty()
+        && pts
+            .iter()
+            .all(|p| p.2.is_some_and(|e| e.is_finite() && e > 0.0));
+    let w: Vec<f64> = pts
+        .iter()
+        .map(|p| {
+            if weighted {
+                1.0 / p.2.unwrap_or(1.0).powi(2)
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    let tau_fit = (!pts.is_empty()).then(|| {
+        let y: Vec<f64> = pts.iter().map(|p| p.0 - p.1).collect();
+        let sw: f64 = w.iter().sum();
+        let m: f64 = y.iter().zip(&w).map(|(y, w)| y * w).sum::<f64>() / sw;
+        let n = y.len();
+        let err = if weighted {
+            let chi2: f64 = y.iter().zip(&w).map(|(y, w)| w * (y - m).powi(2)).sum();
+            let red = if n > 1 { chi2 / (n - 1) as f64 } else { 1.0 };
+            Some((1.0 / sw).sqrt() * red.max(1.0).sqrt())
+        } else if n > 1 {
+            let var = y.iter().map(|y| (y - m).powi(2)).sum::<f64>() / (n - 1) as f64;
+            Some((var / n as f64).sqrt())
+        } else {
+            None
+        };
+        Threshold::of(m, err, s, d_plus)
+    });
+    let free = {
+        let x: Vec<f64> = pts.iter().map(|p| p.0).collect();
+        let y: Vec<f64> = pts.iter().map(|p| p.1).collect();
+        wls_line(&x, &y, &w).and_then(|(a, b, cov)| {
+            (b != 0.0).then(|| {
+                let t = -a / b;
+                let j = [-1.0 / b, a / (b * b)];
+                let var = j[0] * j[0] * cov[0][0]
+                    + 2.0 * j[0] * j[1] * cov[0][1]
+                    + j[1] * j[1] * cov[1][1];
+                FreeSlope {
+                    slope: b,
+                    slope_err: Some(cov[1][1].sqrt()),
+                    intercept: a,
+                    threshold: Threshold::of(t, (var >= 0.0).then(|| var.sqrt()), s, d_plus),
+                }
+            })
+        })
+    };
+    let qpts: Vec<(f64, f64)> = runs
+        .iter()
+        .filter_map(|r| r.q.map(|q| ((r.s * r.theta).sqrt(), q.value)))
+        .filter(|p| p.1 > 0.0)
+        .collect();
+    let q_fit = fit_threshold(&qpts).ok().map(|f| {
+        let theta_t = f.ustar_t * f.ustar_t / s;
+        let err = f.sigma_ustar_t.map(|e| 2.0 * f.ustar_t * e / s);
+        Threshold::of(theta_t, err, s, d_plus)
+    });
+    (tau_fit, free, q_fit)
+}
+
+/// Linear extrapolation of (Θ, v) to Θ_t (a single point: its value), clamped at 0.
+fn at_threshold(pts: &[(f64, f64)], theta_t: f64) -> Option<f64> {
+    match pts.len() {
+        0 => None,
+        1 => Some(pts[0].1),
+        _ => {
+            let x: Vec<f64> = pts.iter().map(|p| p.0).collect();
+            let y: Vec<f64> = pts.iter().map(|p| p.1).collect();
+            let w = vec![1.0; x.len()];
+            match wls_line(&x, &y, &w) {
+                Some((a, b, _)) => Some((a + b * theta_t).max(0.0)),
+                None => Some(y.iter().sum::<f64>() / y.len() as f64),
+            }
+        }
+    }
+}
+
+/// Analyses a campaign's records.
+pub fn analyze(records: &[RunRecord]) -> CampaignAnalysis {
+    let mut groups: BTreeMap<String, Vec<&RunRecord>> = BTreeMap::new();
+    let mut verdicts = Vec::new();
+    for r in records {
+        groups.entry(r.condition_key()).or_default().push(r);
+    }
+    let mut conditions = Vec::new();
+    for (key, runs) in &groups {
+        let mut used = Vec::new();
+        let mut ceased = 0;
+        for r in runs {
+            let c = r.ceased();
+            if c.is_some() {
+                ceased += 1;
+            }
+            let excluded = if r.status != "finished" {
+                Some(format!("status {}", r.status))
+            } else if r.q.is_none() || r.tau_g0.is_none() {
+                Some("no Q or tau_g(0) in the summary".into())
+            } else if r.stationary == Some(false) {
+                Some("never stationary".into())
+            } else {
+                c.as_ref().map(|c| format!("transport ceased: {c}"))
+            };
+            if excluded.is_none() {
+                used.push(*r);
+            }
+            verdicts.push(RunVerdict {
+                id: r.id.clone(),
+                condition: key.clone(),
+                used: excluded.is_none(),
+                ceased: c,
+                excluded,
+                regime: r
+                    .hop_height
+                    .map(|h| if h < 1.0 { "bedload" } else { "saltation" }.to_string()),
+            });
+        }
+        let r0 = runs[0];
+        let (tau_fit, free_slope, q_fit) = fit_condition(&used);
+        let disagree = match (tau_fit, q_fit) {
+            (Some(a), Some(b)) => match (a.theta_t_err, b.theta_t_err) {
+                (Some(ea), Some(eb)) => Some(
+                    (a.theta_t - b.theta_t).abs() > DISAGREE_SIGMAS * (ea * ea + eb * eb).sqrt(),
+                ),
+                _ => None,
+            },
+            _ => None,
+        };
+        let law = ThresholdLaw::SIMULATIONS;
+        let u_pred = law.general(r0.s, r0.d_star);
+        let predicted = Threshold::of(u_pred * u_pred / (r0.s * r0.d_plus), None, r0.s, r0.d_plus);
+        let (theta_t, basis) = match (tau_fit, q_fit) {
+            (Some(t), _) if t.theta_t > 0.0 => (t.theta_t, "tau fit"),
+            (_, Some(q)) => (q.theta_t, "Q fit"),
+            _ => (predicted.theta_t, "(Utgeneral) prediction"),
+        };
+        let hop_pts: Vec<(f64, f64)> = used
+            .iter()
+            .filter_map(|r| r.hop_height.map(|h| (r.theta, h)))
+            .collect();
+        let z_pts: Vec<(f64, f64)> = used
+            .iter()
+            .filter_map(|r| r.z_bar.map(|z| (r.theta, z)))
+            .collect();
+        let hop_t = at_threshold(&hop_pts, theta_t);
+        let z_t = at_threshold(&z_pts, theta_t);
+        let regime = hop_t.map_or("unknown", |h| if h < 1.0 { "bedload" } else { "saltation" });
+        conditions.push(ConditionResult {
+            key: key.clone(),
+            s: r0.s,
+            ga: r0.ga,
+            kn: r0.kn,
+            drag: r0
+                .drag
+                .as_ref()
+                .map_or("unknown (Re_c=24 assumed)".to_string(), DragInfo::label),
+            d_plus: r0.d_plus,
+            d_star: r0.d_star,
+            runs: runs.len(),
+            used: used.len(),
+            ceased,
+            tau_fit,
+            free_slope,
+            q_fit,
+            disagree,
+            predicted,
+            hop_height_t: hop_t,
+            z_bar_t: z_t,
+            regime: regime.into(),
+            regime_basis: match hop_pts.len() {
+                0 => "no used run reports a hop height".into(),
+                1 => format!("the one used run's hop height (Theta_t = {theta_t:.4e} from the {basis})"),
+                n => format!("hop height of {n} runs extrapolated linearly in Theta to Theta_t = {theta_t:.4e} ({basis})"),
+            },
+        });
+    }
+    conditions.sort_by(|a, b| {
+        a.s.total_cmp(&b.s)
+            .then(a.ga.total_cmp(&b.ga))
+            .then(a.kn.unwrap_or(-1.0).total_cmp(&b.kn.unwrap_or(-1.0)))
+            .then(a.drag.cmp(&b.drag))
+    });
+    CampaignAnalysis {
+        conditions,
+        runs: verdicts,
+    }
+}
+
+fn o(v: Option<f64>) -> String {
+    v.map_or(String::new(), |v| format!("{v}"))
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+fn vu(v: Option<f64>, unit: &str) -> Value {
+    v.map_or(Value::Null, |v| json!({"value": v, "unit": unit}))
+}
+
+fn thr_json(t: &Option<Threshold>) -> Value {
+    t.map_or(Value::Null, |t| {
+        json!({
+            "Theta_t": {"value": t.theta_t, "error": t.theta_t_err, "unit": "1 (= tau_t in rho_p g~ d)"},
+            "u_star_t_plus": {"value": t.ustar_t_plus, "error": t.ustar_t_plus_err, "unit": "(g~ nu)^(1/3)"},
+        })
+    })
+}
+
+impl CampaignAnalysis {
+    /// `thresholds.csv`: one line per condition (units in the header).
+    pub fn thresholds_csv(&self) -> String {
+        let mut t = String::from(
+            "condition,s,Ga,Kn,drag,d_plus,D_star,runs,used,ceased,tau_t [rho_p g~ d],tau_t_err [rho_p g~ d],u*t+_tau [(g~ nu)^(1/3)],u*t+_tau_err,free_slope,free_slope_err,tau_t_free [rho_p g~ d],tau_t_free_err,Theta_t_Q,Theta_t_Q_err,u*t+_Q [(g~ nu)^(1/3)],u*t+_Q_err,disagree,Theta_t_predicted,u*t+_predicted,hop_height_t [d],z_bar_t [d],regime\n",
+        );
+        for c in &self.conditions {
+            let tf = c.tau_fit;
+            let qf = c.q_fit;
+            let fs = c.free_slope;
+            let _ = writeln!(
+                t,
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                csv_field(&c.key),
+                c.s,
+                c.ga,
+                o(c.kn),
+                csv_field(&c.drag),
+                c.d_plus,
+                c.d_star,
+                c.runs,
+                c.used,
+                c.ceased,
+                o(tf.map(|t| t.theta_t)),
+                o(tf.and_then(|t| t.theta_t_err)),
+                o(tf.map(|t| t.ustar_t_plus)),
+                o(tf.and_then(|t| t.ustar_t_plus_err)),
+                o(fs.map(|f| f.slope)),
+                o(fs.and_then(|f| f.slope_err)),
+                o(fs.map(|f| f.threshold.theta_t)),
+                o(fs.and_then(|f| f.threshold.theta_t_err)),
+                o(qf.map(|t| t.theta_t)),
+                o(qf.and_then(|t| t.theta_t_err)),
+                o(qf.map(|t| t.ustar_t_plus)),
+                o(qf.and_then(|t| t.ustar_t_plus_err)),
+                c.disagree
+                    .map_or(String::new(), |d| if d { "yes" } else { "no" }.into()),
+                c.predicted.theta_t,
+                c.predicted.ustar_t_plus,
+                o(c.hop_height_t),
+                o(c.z_bar_t),
+                c.regime
+            );
+        }
+        t
+    }
+
+    /// `thresholds.json`: every number with its unit.
+    pub fn thresholds_json(&self) -> Value {
+        let conds: Vec<Value> = self
+            .conditions
+            .iter()
+            .map(|c| {
+                json!({
+                    "condition": c.key, "s": vu(Some(c.s), "1"), "Ga": vu(Some(c.ga), "1"),
+                    "Kn": vu(c.kn, "1"), "drag": c.drag, "d_plus": vu(Some(c.d_plus), "1"),
+                    "D_star": vu(Some(c.d_star), "1"), "runs": c.runs, "used": c.used, "ceased": c.ceased,
+                    "tau_fit_slope_1": thr_json(&c.tau_fit),
+                    "free_slope": c.free_slope.map_or(Value::Null, |f| json!({
+                        "slope": {"value": f.slope, "error": f.slope_err, "unit": "1"},
+                        "intercept": {"value": f.intercept, "unit": "rho_p g~ d"},
+                        "threshold": thr_json(&Some(f.threshold)),
+                    })),
+                    "Q_fit": thr_json(&c.q_fit),
+                    "disagree": c.disagree,
+                    "disagree_definition": format!("|Theta_t(tau) - Theta_t(Q)| > {DISAGREE_SIGMAS} x combined standard error"),
+                    "predicted_Utgeneral_16_1.6": thr_json(&Some(c.predicted)),
+                    "hop_height_t": vu(c.hop_height_t, "d (mean v_z^2/g~ at the threshold)"),
+                    "z_bar_t": vu(c.z_bar_t, "d"),
+                    "regime": c.regime, "regime_basis": c.regime_basis,
+                })
+            })
+            .collect();
+        json!({"format": "saltus-campaign-thresholds", "version": 1, "conditions": conds})
+    }
+
+    /// `runs.csv`: one line per run with its verdict.
+    pub fn runs_csv(&self, records: &[RunRecord]) -> String {
+        let mut t = String::from(
+            "id,condition,s,Ga,Theta,D_star,status,stationary,Q [rho_p d sqrt(g~ d)],Q_err,tau_g0 [rho_p g~ d],tau_g0_err,hop_height [d],z_bar [d],regime_at_Theta,ceased,used,excluded\n",
+        );
+        for (v, r) in self.runs.iter().zip(records) {
+            let _ = writeln!(
+                t,
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                r.id,
+                csv_field(&v.condition),
+                r.s,
+                r.ga,
+                r.theta,
+                r.d_star,
+                r.status,
+                r.stationary.map_or(String::new(), |s| s.to_string()),
+                o(r.q.map(|q| q.value)),
+                o(r.q.and_then(|q| q.error)),
+                o(r.tau_g0.map(|q| q.value)),
+                o(r.tau_g0.and_then(|q| q.error)),
+                o(r.hop_height),
+                o(r.z_bar),
+                v.regime.clone().unwrap_or_default(),
+                csv_field(v.ceased.as_deref().unwrap_or("")),
+                v.used,
+                csv_field(v.excluded.as_deref().unwrap_or("")),
+            );
+        }
+        t
+    }
+
+    /// Writes `thresholds.{csv,json}` and `runs.{csv,json}` into `dir` (atomically).
+    pub fn write_tables(&self, records: &[RunRecord], dir: &Path) -> Result<(), AnalysisError> {
+        let io = |p: &Path, e: std::io::Error| AnalysisError::Io {
+            path: p.display().to_string(),
+            reason: e.to_string(),
+        };
+        std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+        let write = |name: &str, text: String| -> Result<(), AnalysisError> {
+            let p = dir.join(name);
+            let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+            std::fs::write(&tmp, text).map_err(|e| io(&tmp, e))?;
+            std::fs::rename(&tmp, &p).map_err(|e| io(&p, e))
+        };
+        write("thresholds.csv", self.thresholds_csv())?;
+        write(
+            "thresholds.json",
+            serde_json::to_string_pretty(&self.thresholds_json()).unwrap_or_default() + "\n",
+        )?;
+        write("runs.csv", self.runs_csv(records))?;
+        let runs: Vec<Value> = self
+            .runs
+            .iter()
+            .map(|v| serde_json::to_value(v).unwrap_or(Value::Null))
+            .collect();
+        write(
+            "runs.json",
+            serde_json::to_string_pretty(
+                &json!({"format": "saltus-campaign-runs", "version": 1, "runs": runs}),
+            )
+            .unwrap_or_default()
+                + "\n",
+        )?;
+        Ok(())
+    }
+
+    /// The campaign figures: (file stem, figure).
+    pub fn figures(&self, records: &[RunRecord]) -> Vec<(&'static str, Figure)> {
+        let mut out = Vec::new();
+        let (d_lo, d_hi) = self
+            .conditions
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), c| {
+                (a.min(c.d_star), b.max(c.d_star))
+            });
+        let (d_lo, d_hi) = if d_lo.is_finite() {
+            ((d_lo / 2.0).min(4.0), (d_hi * 2.0).max(100.0))
+        } else {
+            (4.0, 100.0)
+        };
+        let curve = |law: ThresholdLaw| -> Vec<(f64, f64)> {
+            (0..=100)
+                .map(|k| {
+                    let d = d_lo * (d_hi / d_lo).powf(k as f64 / 100.0);
+                    (d, law.saltation(d))
+                })
+                .collect()
+        };
+        let seed_curves = || {
+            vec![
+                Series {
+                    label: "seed (Ut), simulations (16, 1.6)".into(),
+                    points: curve(ThresholdLaw::SIMULATIONS),
+                    color: Some(2),
+                    ..Default::default()
+                },
+                Series {
+                    label: "seed (Ut), experiments (18, 2.3)".into(),
+                    points: curve(ThresholdLaw::EXPERIMENTS),
+                    dashed: true,
+                    color: Some(3),
+                    ..Default::default()
+                },
+            ]
+        };
+        let pts = |f: fn(&ConditionResult) -> Option<Threshold>| -> (Vec<(f64, f64)>, Vec<f64>) {
+            self.conditions
+                .iter()
+                .filter_map(|c| {
+                    f(c).map(|t| {
+                        (
+                            (c.d_star, t.ustar_t_plus),
+                            t.ustar_t_plus_err.unwrap_or(f64::NAN),
+                        )
+                    })
+                })
+                .filter(|(p, _)| p.1 > 0.0)
+                .unzip()
+        };
+        let (tp, te) = pts(|c| c.tau_fit);
+        let (qp, qe) = pts(|c| c.q_fit);
+        let mut s = vec![
+            Series {
+                label: "tau_g(0) = tau - tau_t (slope 1)".into(),
+                points: tp,
+                y_errors: te,
+                markers: true,
+                color: Some(0),
+                ..Default::default()
+            },
+            Series {
+                label: "Q(Theta) extrapolation".into(),
+                points: qp,
+                y_errors: qe,
+                markers: true,
+                color: Some(1),
+                ..Default::default()
+            },
+        ];
+        s.extend(seed_curves());
+        out.push((
+            "ut_vs_dstar",
+            Figure {
+                title: "cessation threshold".into(),
+                x_label: "D* of the drag law [1]".into(),
+                y_label: "u*t+ [1]".into(),
+                log_x: true,
+                log_y: true,
+                series: s,
+                ..Default::default()
+            },
+        ));
+        // the Q collapse, with each condition's Theta_t (tau fit, else Q fit)
+        let theta_t: BTreeMap<&str, f64> = self
+            .conditions
+            .iter()
+            .filter_map(|c| {
+                let t = c.tau_fit.filter(|t| t.theta_t > 0.0).or(c.q_fit)?.theta_t;
+                Some((c.key.as_str(), t))
+            })
+            .collect();
+        let mut col: Vec<(f64, f64, f64)> = Vec::new(); // (x, y, f_s)
+        for (v, r) in self.runs.iter().zip(records) {
+            if let (true, Some(q), Some(t)) = (v.used, r.q, theta_t.get(v.condition.as_str())) {
+                col.push((r.theta - t, r.s.powf(-1.0 / 3.0) * q.value, f_s(r.s)));
+            }
+        }
+        let xs: Vec<f64> = col.iter().map(|p| p.0).filter(|x| *x > 0.0).collect();
+        let (x0, x1) = xs
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(*x), b.max(*x)));
+        let law_curve = |c2: f64| -> Vec<(f64, f64)> {
+            if !x0.is_finite() {
+                return Vec::new();
+            }
+            (0..=60)
+                .map(|k| {
+                    let x = x0 / 2.0 * (4.0 * x1 / x0).powf(k as f64 / 60.0);
+                    (x, 1.7 * x + c2 * x * x)
+                })
+                .collect()
+        };
+        out.push((
+            "q_collapse",
+            Figure {
+                title: "transport rate collapse, eq. (Q)".into(),
+                x_label: "Theta - Theta_t [1]".into(),
+                y_label: "s^(-1/3) Q+/d+^(3/2) [1]".into(),
+                log_x: true,
+                log_y: true,
+                series: vec![
+                    Series {
+                        label: "saltus runs".into(),
+                        points: col.iter().map(|p| (p.0, p.1)).collect(),
+                        markers: true,
+                        color: Some(0),
+                        ..Default::default()
+                    },
+                    Series {
+                        label: "(Q): 1.7 x + 12 x^2".into(),
+                        points: law_curve(12.0),
+                        color: Some(1),
+                        ..Default::default()
+                    },
+                ],
+                ..Default::default()
+            },
+        ));
+        let law_general: Vec<(f64, f64)> = law_curve(0.0)
+            .into_iter()
+            .map(|(x, _)| (x, 1.7 * x + 13.0 * x * x))
+            .collect();
+        out.push((
+            "q_collapse_general",
+            Figure {
+                title: "transport rate collapse with f_s, eq. (Qgeneral)".into(),
+                x_label: "f_s (Theta - Theta_t) [1]".into(),
+                y_label: "f_s s^(-1/3) Q+/d+^(3/2) [1]".into(),
+                log_x: true,
+                log_y: true,
+                series: vec![
+                    Series {
+                        label: "saltus runs".into(),
+                        points: col.iter().map(|p| (p.2 * p.0, p.2 * p.1)).collect(),
+                        markers: true,
+                        color: Some(0),
+                        ..Default::default()
+                    },
+                    Series {
+                        label: "(Qgeneral): 1.7 X + 13 X^2".into(),
+                        points: law_general,
+                        color: Some(1),
+                        ..Default::default()
+                    },
+                ],
+                ..Default::default()
+            },
+        ));
+        // phase space: each run at its (s, Ga), by the regime of its condition
+        let regime_of: BTreeMap<&str, &str> = self
+            .conditions
+            .iter()
+            .map(|c| (c.key.as_str(), c.regime.as_str()))
+            .collect();
+        let mut by_regime: BTreeMap<&str, Vec<(f64, f64)>> = BTreeMap::new();
+        for (v, r) in self.runs.iter().zip(records) {
+            let reg = regime_of
+                .get(v.condition.as_str())
+                .copied()
+                .unwrap_or("unknown");
+            by_regime.entry(reg).or_default().push((r.s, r.ga));
+        }
+        out.push((
+            "phase_space",
+            Figure {
+                title: "phase space: regime near the threshold".into(),
+                x_label: "s [1]".into(),
+                y_label: "Ga [1]".into(),
+                log_x: true,
+                log_y: true,
+                series: by_regime
+                    .into_iter()
+                    .enumerate()
+                    .map(|(k, (reg, p))| Series {
+                        label: reg.to_string(),
+                        points: p,
+                        markers: true,
+                        color: Some(k),
+                        ..Default::default()
+                    })
+                    .collect(),
+                ..Default::default()
+            },
+        ));
+        // drag experiments: u*t+ against the D* of each law
+        let mut by_drag: BTreeMap<&str, (Vec<(f64, f64)>, Vec<f64>)> = BTreeMap::new();
+        for c in &self.conditions {
+            if let Some(t) = c.tau_fit.filter(|t| t.ustar_t_plus > 0.0) {
+                let e = by_drag.entry(c.drag.as_str()).or_default();
+                e.0.push((c.d_star, t.ustar_t_plus));
+                e.1.push(t.ustar_t_plus_err.unwrap_or(f64::NAN));
+            }
+        }
+        let mut ds: Vec<Series> = by_drag
+            .into_iter()
+            .enumerate()
+            .map(|(k, (label, (p, e)))| Series {
+                label: label.to_string(),
+                points: p,
+                y_errors: e,
+                markers: true,
+                color: Some(k + 4),
+                ..Default::default()
+            })
+            .collect();
+        ds.extend(seed_curves());
+        out.push((
+            "drag_experiments",
+            Figure {
+                title: "drag-law experiments: threshold against the law's D*".into(),
+                x_label: "D* = sqrt(24 s/Re_c) d+ [1]".into(),
+                y_label: "u*t+ (tau fit) [1]".into(),
+                log_x: true,
+                log_y: true,
+                series: ds,
+                ..Default::default()
+            },
+        ));
+        out
+    }
+
+    /// Writes every figure as PNG and SVG into `dir`; a figure without data is skipped and
+    /// named in the returned list.
+    pub fn write_figures(
+        &self,
+        records: &[RunRecord],
+        dir: &Path,
+    ) -> Result<Vec<String>, AnalysisError> {
+        let mut skipped = Vec::new();
+        for (stem, fig) in self.figures(records) {
+            let has_data = fig
+                .series
+                .iter()
+                .filter(|s| s.markers)
+                .any(|s| s.points.iter().any(|p| p.0 > 0.0 && p.1 > 0.0));
+            if !has_data {
+                skipped.push(format!("{stem}: no data"));
+                continue;
+            }
+            fig.save_png(&dir.join(format!("{stem}.png")), (900, 640))?;
+            fig.save_svg(&dir.join(format!("{stem}.svg")), (900, 640))?;
+        }
+        Ok(skipped)
+    }
+}

@@ -1,0 +1,236 @@
+//! Campaign analysis on synthetic records with known thresholds: eq. (taug) with slope 1,
+//! the free-slope diagnostic, the Q(Θ) extrapolation, ceased runs, disagreement, regime.
+
+use saltus_analysis::campaign::{DragInfo, RunRecord, ValueErr, analyze};
+use saltus_analysis::laws::f_s;
+use serde_json::json;
+
+/// Deterministic pseudo-noise in [-1, 1].
+fn noise(k: usize) -> f64 {
+    ((k as f64 * 12.9898).sin() * 43758.5453).fract() * 2.0 - 1.0
+}
+
+fn drag(re_c: f64, cd_inf: f64) -> DragInfo {
+    DragInfo {
+        law: "spherical".into(),
+        re_c: Some(re_c),
+        cd_inf,
+        knudsen: None,
+        re_c_effective: re_c,
+    }
+}
+
+/// Runs of condition (s, Ga) at Θ = m Θt: τ_g(0) = τ − τt (+ noise of `sigma`), Q from the
+/// seed's (Qgeneral) in internal units, Q = s^{1/3}[1.7 x + 13 f_s x²] with x = Θ − Θt
+/// (since Q⁺/d⁺^{3/2} = Q in internal units), hop height h0 + 100 x.
+fn runs(s: f64, ga: f64, tt: f64, sigma: f64, h0: f64) -> Vec<RunRecord> {
+    let d_plus = (ga * ga / s).cbrt();
+    [1.5, 2.0, 3.0, 4.0, 6.0]
+        .iter()
+        .enumerate()
+        .map(|(k, m)| {
+            let theta = m * tt;
+            let x = theta - tt;
+            RunRecord {
+                id: format!("r{s}_{ga}_{k}"),
+                status: "finished".into(),
+                s,
+                ga,
+                theta,
+                kn: None,
+                d_plus,
+                drag: Some(drag(24.0, 0.5)),
+                d_star: s.sqrt() * d_plus,
+                seed: Some(1),
+                q: Some(ValueErr {
+                    value: s.cbrt() * (1.7 * x + 13.0 * f_s(s) * x * x),
+                    error: Some(0.01),
+                }),
+                tau_g0: Some(ValueErr {
+                    value: theta - tt + sigma * noise(k),
+                    error: Some(sigma),
+                }),
+                m0: None,
+                hop_height: Some(h0 + 100.0 * x),
+                z_bar: Some(1.2 * h0 + 100.0 * x),
+                q_last_quarter: None,
+                averaged: Some(300.0),
+                stationary: None,
+                ceased_reported: None,
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn both_estimates_recover_a_known_threshold() {
+    let tt = 0.0033;
+    let recs = runs(2000.0, 10.0, tt, 1e-4, 20.0);
+    let a = analyze(&recs);
+    assert_eq!(a.conditions.len(), 1);
+    let c = &a.conditions[0];
+    let t = c.tau_fit.unwrap();
+    let e = t.theta_t_err.unwrap();
+    assert!((t.theta_t - tt).abs() < 3.0 * e, "{} +- {e}", t.theta_t);
+    // the standard error of a weighted mean of 5 points with sigma 1e-4
+    assert!(e >= 1e-4 / 5f64.sqrt() * 0.999 && e < 1e-4, "{e}");
+    // exact (Qgeneral) data: the Q extrapolation is exact
+    let q = c.q_fit.unwrap();
+    assert!((q.theta_t - tt).abs() < 1e-9, "{}", q.theta_t);
+    // u*t+ = sqrt(Theta_t s d+)
+    assert!((q.ustar_t_plus - (q.theta_t * 2000.0 * c.d_plus).sqrt()).abs() < 1e-12);
+    // free slope near 1
+    let f = c.free_slope.unwrap();
+    assert!((f.slope - 1.0).abs() < 3.0 * f.slope_err.unwrap(), "{f:?}");
+    assert_eq!(c.disagree, Some(false));
+    // regime at the threshold: hop = 20 at x = 0
+    assert!((c.hop_height_t.unwrap() - 20.0).abs() < 100.0 * 3.0 * e);
+    assert_eq!(c.regime, "saltation");
+    assert_eq!(c.used, 5);
+}
+
+#[test]
+fn ceased_runs_are_kept_out_of_the_fit() {
+    let tt = 0.0033;
+    let mut recs = runs(2000.0, 10.0, tt, 1e-4, 20.0);
+    // near the threshold a finite box lost its transport: resting bed, tau_g(0) ~ tau
+    let mut dead = recs[0].clone();
+    dead.id = "dead".into();
+    dead.theta = 1.1 * tt;
+    dead.tau_g0 = Some(ValueErr {
+        value: 1.1 * tt,
+        error: Some(1e-5),
+    });
+    dead.q = Some(ValueErr {
+        value: 1e-4,
+        error: Some(1e-3),
+    });
+    recs.push(dead.clone());
+    // another: its last quarter had almost no transport
+    let mut dying = dead.clone();
+    dying.id = "dying".into();
+    dying.q = Some(ValueErr {
+        value: 0.05,
+        error: Some(0.001),
+    });
+    dying.q_last_quarter = Some(0.001);
+    recs.push(dying);
+    let a = analyze(&recs);
+    let c = &a.conditions[0];
+    assert_eq!((c.used, c.ceased), (5, 2));
+    assert!((c.tau_fit.unwrap().theta_t - tt).abs() < 3e-4);
+    let v = a.runs.iter().find(|v| v.id == "dead").unwrap();
+    assert!(!v.used && v.ceased.as_deref().unwrap().contains("2 sigma"));
+    let v = a.runs.iter().find(|v| v.id == "dying").unwrap();
+    assert!(v.ceased.as_deref().unwrap().contains("last quarter"));
+    // were it used, the resting bed would pull tau_t towards 0
+    let mut all = recs.clone();
+    for r in &mut all {
+        r.q_last_quarter = None;
+        r.q = Some(ValueErr {
+            value: 1.0,
+            error: Some(0.01),
+        });
+    }
+    let biased = analyze(&all).conditions[0].tau_fit.unwrap().theta_t;
+    assert!(biased < c.tau_fit.unwrap().theta_t, "{biased}");
+}
+
+#[test]
+fn disagreement_and_per_law_conditions() {
+    let tt = 0.0033;
+    // tau_g(0) biased low by 0.003 (as if tau_t were 0.0063) with tiny errors
+    let mut recs = runs(2000.0, 10.0, tt, 1e-5, 20.0);
+    for r in &mut recs {
+        r.tau_g0.as_mut().unwrap().value -= 0.003;
+    }
+    // the same runs with another drag law form another condition
+    let mut other = runs(2000.0, 10.0, tt, 1e-5, 20.0);
+    for r in &mut other {
+        r.id.push_str("_re6");
+        r.drag = Some(drag(6.0, 0.0));
+        r.d_star *= 2.0;
+    }
+    recs.extend(other);
+    let a = analyze(&recs);
+    assert_eq!(a.conditions.len(), 2);
+    let biased = a
+        .conditions
+        .iter()
+        .find(|c| c.drag.contains("Re_c=24"))
+        .unwrap();
+    assert_eq!(biased.disagree, Some(true));
+    let re6 = a
+        .conditions
+        .iter()
+        .find(|c| c.drag.contains("Re_c=6"))
+        .unwrap();
+    assert_eq!(re6.disagree, Some(false));
+    assert!((re6.d_star - 2.0 * biased.d_star).abs() < 1e-12);
+}
+
+#[test]
+fn bedload_is_read_at_the_threshold_not_at_the_runs_theta() {
+    // hop heights above 1 d at the runs' Theta, below 1 d extrapolated to Theta_t
+    let recs = runs(2.65, 20.0, 0.1, 1e-3, 0.4);
+    let a = analyze(&recs);
+    let c = &a.conditions[0];
+    assert!(
+        a.runs
+            .iter()
+            .any(|v| v.regime.as_deref() == Some("saltation"))
+    );
+    assert_eq!(c.regime, "bedload", "{:?}", c.hop_height_t);
+    assert!(c.z_bar_t.unwrap() > c.hop_height_t.unwrap());
+}
+
+#[test]
+fn records_from_summaries_treat_missing_fields_as_unknown() {
+    // running means: Q = 1 for 3/4 of the window, then 0.05 (instantaneous)
+    let recs: Vec<_> = (1..=8)
+        .map(|k| {
+            let t = 10.0 * k as f64;
+            let q = if k <= 6 {
+                1.0
+            } else {
+                (60.0 + 0.05 * (t - 60.0)) / t
+            };
+            json!({"time": t, "averaged": t, "Q": q})
+        })
+        .collect();
+    let v = json!({
+        "status": "finished",
+        "scene": {"seed": 3},
+        "condition": {"s": {"value": 2000.0}, "Ga": {"value": 10.0}, "Theta": {"value": 0.05},
+                      "d_plus": {"value": 0.368}},
+        "results": {"Q": {"value": 0.7, "error": 0.01}, "tau_g0": {"value": 0.04, "error": null},
+                    "hop_height": {"value": 12.0}},
+        "error_vs_time": recs,
+    });
+    let r = RunRecord::from_summary("x", &v).unwrap();
+    assert_eq!(r.seed, Some(3));
+    assert_eq!(r.drag, None);
+    assert_eq!(r.stationary, None);
+    assert_eq!(r.tau_g0.unwrap().error, None);
+    assert!((r.d_star - 2000f64.sqrt() * 0.368).abs() < 1e-12);
+    // last quarter from t = 60 to 80: mean 0.05
+    assert!(
+        (r.q_last_quarter.unwrap() - 0.05).abs() < 1e-12,
+        "{:?}",
+        r.q_last_quarter
+    );
+    assert!(r.ceased().unwrap().contains("last quarter"));
+    // drag and stationarity when reported
+    let mut v2 = v.clone();
+    v2["drag"] = json!({"law": "spherical", "re_c": {"value": 96.0}, "cd_inf": {"value": 0.0},
+                        "re_c_effective": {"value": 96.0}});
+    v2["equilibration"] = json!({"stationary": false});
+    let r2 = RunRecord::from_summary("y", &v2).unwrap();
+    assert!((r2.d_star - 0.5 * r.d_star).abs() < 1e-12);
+    assert_eq!(r2.stationary, Some(false));
+    let a = analyze(&[r2]);
+    assert_eq!(a.runs[0].excluded.as_deref(), Some("never stationary"));
+    // a summary without a condition is an error naming the field
+    let e = RunRecord::from_summary("z", &json!({"status": "finished"})).unwrap_err();
+    assert!(e.to_string().contains('s'));
+}
