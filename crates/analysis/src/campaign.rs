@@ -1029,7 +1029,8 @@ impl CampaignAnalysis {
             },
         ));
         // drag experiments: u*t+ against the D* of each law
-        let mut by_drag: BTreeMap<&str, (Vec<(f64, f64)>, Vec<f64>)> = BTreeMap::new();
+        type PointsWithErrors = (Vec<(f64, f64)>, Vec<f64>);
+        let mut by_drag: BTreeMap<&str, PointsWithErrors> = BTreeMap::new();
         for c in &self.conditions {
             if let Some(t) = c.tau_fit.filter(|t| t.ustar_t_plus > 0.0) {
                 let e = by_drag.entry(c.drag.as_str()).or_default();
