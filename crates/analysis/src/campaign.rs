@@ -318,22 +318,20 @@ pub struct Threshold {
     pub theta_t: f64,
     /// Its standard error.
     pub theta_t_err: Option<f64>,
-    /// u*t⁺ = √(Θ_t s d⁺).
-    pub ustar_t_plus: f64,
+    /// u*t⁺ = √(Θ_t s d⁺) (`None` when Θ_t ≤ 0: no physical threshold).
+    pub ustar_t_plus: Option<f64>,
     /// Its standard error.
     pub ustar_t_plus_err: Option<f64>,
 }
 
 impl Threshold {
     fn of(theta_t: f64, err: Option<f64>, s: f64, d_plus: f64) -> Self {
-        let u = (theta_t.max(0.0) * s * d_plus).sqrt();
+        let u = (theta_t > 0.0).then(|| (theta_t * s * d_plus).sqrt());
         Self {
             theta_t,
             theta_t_err: err,
             ustar_t_plus: u,
-            ustar_t_plus_err: err
-                .filter(|_| theta_t > 0.0)
-                .map(|e| u * e / (2.0 * theta_t)),
+            ustar_t_plus_err: u.zip(err).map(|(u, e)| u * e / (2.0 * theta_t)),
         }
     }
 }
@@ -702,7 +700,7 @@ impl CampaignAnalysis {
                 c.ceased,
                 o(tf.map(|t| t.theta_t)),
                 o(tf.and_then(|t| t.theta_t_err)),
-                o(tf.map(|t| t.ustar_t_plus)),
+                o(tf.and_then(|t| t.ustar_t_plus)),
                 o(tf.and_then(|t| t.ustar_t_plus_err)),
                 o(fs.map(|f| f.slope)),
                 o(fs.and_then(|f| f.slope_err)),
@@ -710,12 +708,12 @@ impl CampaignAnalysis {
                 o(fs.and_then(|f| f.threshold.theta_t_err)),
                 o(qf.map(|t| t.theta_t)),
                 o(qf.and_then(|t| t.theta_t_err)),
-                o(qf.map(|t| t.ustar_t_plus)),
+                o(qf.and_then(|t| t.ustar_t_plus)),
                 o(qf.and_then(|t| t.ustar_t_plus_err)),
                 c.disagree
                     .map_or(String::new(), |d| if d { "yes" } else { "no" }.into()),
                 c.predicted.theta_t,
-                c.predicted.ustar_t_plus,
+                o(c.predicted.ustar_t_plus),
                 o(c.hop_height_t),
                 o(c.z_bar_t),
                 c.regime
@@ -863,14 +861,12 @@ impl CampaignAnalysis {
             self.conditions
                 .iter()
                 .filter_map(|c| {
-                    f(c).map(|t| {
-                        (
-                            (c.d_star, t.ustar_t_plus),
-                            t.ustar_t_plus_err.unwrap_or(f64::NAN),
-                        )
-                    })
+                    let t = f(c)?;
+                    Some((
+                        (c.d_star, t.ustar_t_plus?),
+                        t.ustar_t_plus_err.unwrap_or(f64::NAN),
+                    ))
                 })
-                .filter(|(p, _)| p.1 > 0.0)
                 .unzip()
         };
         let (tp, te) = pts(|c| c.tau_fit);
@@ -1032,9 +1028,11 @@ impl CampaignAnalysis {
         type PointsWithErrors = (Vec<(f64, f64)>, Vec<f64>);
         let mut by_drag: BTreeMap<&str, PointsWithErrors> = BTreeMap::new();
         for c in &self.conditions {
-            if let Some(t) = c.tau_fit.filter(|t| t.ustar_t_plus > 0.0) {
+            if let Some(t) = c.tau_fit
+                && let Some(u) = t.ustar_t_plus
+            {
                 let e = by_drag.entry(c.drag.as_str()).or_default();
-                e.0.push((c.d_star, t.ustar_t_plus));
+                e.0.push((c.d_star, u));
                 e.1.push(t.ustar_t_plus_err.unwrap_or(f64::NAN));
             }
         }

@@ -78,7 +78,7 @@ fn both_estimates_recover_a_known_threshold() {
     let q = c.q_fit.unwrap();
     assert!((q.theta_t - tt).abs() < 1e-9, "{}", q.theta_t);
     // u*t+ = sqrt(Theta_t s d+)
-    assert!((q.ustar_t_plus - (q.theta_t * 2000.0 * c.d_plus).sqrt()).abs() < 1e-12);
+    assert!((q.ustar_t_plus.unwrap() - (q.theta_t * 2000.0 * c.d_plus).sqrt()).abs() < 1e-12);
     // free slope near 1
     let f = c.free_slope.unwrap();
     assert!((f.slope - 1.0).abs() < 3.0 * f.slope_err.unwrap(), "{f:?}");
