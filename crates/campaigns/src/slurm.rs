@@ -150,11 +150,11 @@ fn queued_runs(dir: &Path) -> Vec<String> {
 /// that are still to run. Returns the arrays (with job ids when submitted).
 pub fn submit(
     dir: &Path,
+    manifest: &mut Manifest,
     opts: &SlurmOptions,
     dry_run: bool,
 ) -> Result<Vec<ArrayJob>, CampaignError> {
     let dir = &std::path::absolute(dir).map_err(|e| io_err(dir, e))?;
-    let mut manifest = Manifest::read(dir)?;
     if !dry_run {
         manifest.refresh(dir)?;
     }

@@ -18,7 +18,9 @@ macro_rules! outln {
     }};
 }
 
+pub mod analyze;
 pub mod bench;
 pub mod fit;
 pub mod predict;
 pub mod run;
+pub mod sweep;

@@ -2,7 +2,7 @@
 
 use clap::{Parser, Subcommand};
 
-use saltus_cli::{bench, fit, predict, run};
+use saltus_cli::{analyze, bench, fit, predict, run, sweep};
 
 /// saltus: DEM-RANS sediment transport on any planet.
 #[derive(Debug, Parser)]
@@ -24,6 +24,10 @@ enum Command {
     Run(run::RunArgs),
     /// Print the default scene with a comment on every field.
     Scene,
+    /// Run a campaign (locally or as a Slurm job array); `saltus sweep status DIR` reports it.
+    Sweep(Box<sweep::SweepArgs>),
+    /// Thresholds, regimes, tables and figures of a campaign directory or records file.
+    Analyze(analyze::AnalyzeArgs),
 }
 
 fn main() {
@@ -34,6 +38,12 @@ fn main() {
         Command::Bench(a) => bench::run(a),
         Command::Run(a) => run::run(a),
         Command::Scene => run::print_scene(),
+        Command::Sweep(a) => sweep::run(a).map(|code| {
+            if code != 0 {
+                std::process::exit(code);
+            }
+        }),
+        Command::Analyze(a) => analyze::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

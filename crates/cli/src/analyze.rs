@@ -1,0 +1,160 @@
+//! `saltus analyze DIR|records.json`: per-condition thresholds, regimes, tables and figures
+//! of a finished or partial campaign (or of its exported records, without run directories).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+
+use saltus_analysis::campaign::{Records, RunRecord, analyze};
+
+/// Arguments of `saltus analyze`.
+#[derive(Debug, Args)]
+pub struct AnalyzeArgs {
+    /// A campaign directory (its runs' summary.json are read and exported to
+    /// DIR/records.json) or a records file written by an earlier analyze.
+    pub input: PathBuf,
+    /// Output directory of the tables and figures (default: DIR/analysis, or the records
+    /// file's directory/analysis).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Tables only, no figures.
+    #[arg(long)]
+    pub no_figures: bool,
+}
+
+/// The run ids of a campaign directory: from manifest.json, else the runs/ directories.
+fn run_ids(dir: &Path) -> Result<Vec<String>> {
+    if let Ok(m) = saltus_campaigns::Manifest::read(dir) {
+        return Ok(m.runs.into_iter().map(|r| r.id).collect());
+    }
+    let runs = dir.join("runs");
+    let mut ids: Vec<String> = std::fs::read_dir(&runs)
+        .with_context(|| format!("{} has neither manifest.json nor runs/", dir.display()))?
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().is_dir())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    ids.sort();
+    Ok(ids)
+}
+
+/// Reads the records of a campaign directory (runs without a summary are skipped).
+pub fn records_of(dir: &Path) -> Result<(Vec<RunRecord>, usize)> {
+    let mut out = Vec::new();
+    let mut missing = 0;
+    for id in run_ids(dir)? {
+        let p = dir.join("runs").join(&id).join("summary.json");
+        let Ok(text) = std::fs::read_to_string(&p) else {
+            missing += 1;
+            continue;
+        };
+        let v: serde_json::Value =
+            serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))?;
+        out.push(RunRecord::from_summary(&id, &v).with_context(|| format!("in {}", p.display()))?);
+    }
+    Ok((out, missing))
+}
+
+/// Runs `saltus analyze`.
+pub fn run(args: &AnalyzeArgs) -> Result<()> {
+    let (records, out) = if args.input.is_dir() {
+        let (records, missing) = records_of(&args.input)?;
+        if missing > 0 {
+            eprintln!("{missing} run(s) have no summary.json yet (pending): left out");
+        }
+        let file = args.input.join("records.json");
+        let text = serde_json::to_string_pretty(&Records::new(records.clone()))? + "\n";
+        saltus_dem_core::io::write_atomic(&file, text.as_bytes())?;
+        eprintln!(
+            "records of {} runs exported to {}",
+            records.len(),
+            file.display()
+        );
+        (
+            records,
+            args.out
+                .clone()
+                .unwrap_or_else(|| args.input.join("analysis")),
+        )
+    } else {
+        let text = std::fs::read_to_string(&args.input)
+            .with_context(|| format!("reading {}", args.input.display()))?;
+        let r = Records::parse(&text).with_context(|| format!("in {}", args.input.display()))?;
+        let base = args
+            .input
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        (
+            r.records,
+            args.out.clone().unwrap_or_else(|| base.join("analysis")),
+        )
+    };
+    if records.is_empty() {
+        bail!("no run has a summary.json yet: nothing to analyse");
+    }
+    let a = analyze(&records);
+    a.write_tables(&records, &out)?;
+    let skipped = if args.no_figures {
+        Vec::new()
+    } else {
+        a.write_figures(&records, &out)?
+    };
+    crate::outln!(
+        "saltus analyze: {} runs in {} conditions; tables and figures in {}",
+        records.len(),
+        a.conditions.len(),
+        out.display()
+    );
+    let f = |v: Option<f64>, e: Option<f64>| match (v, e) {
+        (Some(v), Some(e)) => format!("{v:.4e} +- {e:.1e}"),
+        (Some(v), None) => format!("{v:.4e}"),
+        _ => "-".into(),
+    };
+    for c in &a.conditions {
+        crate::outln!(
+            "  {} (D* = {:.4}): {} runs, {} used, {} ceased",
+            c.key,
+            c.d_star,
+            c.runs,
+            c.used,
+            c.ceased
+        );
+        crate::outln!(
+            "    Theta_t from tau_g(0) = tau - tau_t: {}   (u*t+ {}); from Q(Theta): {}   (u*t+ {}){}",
+            f(
+                c.tau_fit.map(|t| t.theta_t),
+                c.tau_fit.and_then(|t| t.theta_t_err)
+            ),
+            f(
+                c.tau_fit.and_then(|t| t.ustar_t_plus),
+                c.tau_fit.and_then(|t| t.ustar_t_plus_err)
+            ),
+            f(
+                c.q_fit.map(|t| t.theta_t),
+                c.q_fit.and_then(|t| t.theta_t_err)
+            ),
+            f(
+                c.q_fit.and_then(|t| t.ustar_t_plus),
+                c.q_fit.and_then(|t| t.ustar_t_plus_err)
+            ),
+            if c.disagree == Some(true) {
+                "  DISAGREE beyond their errors"
+            } else {
+                ""
+            }
+        );
+        crate::outln!(
+            "    predicted (Utgeneral) (16, 1.6): Theta_t = {:.4e} (u*t+ {}); regime {} ({})",
+            c.predicted.theta_t,
+            f(c.predicted.ustar_t_plus, None),
+            c.regime,
+            c.regime_basis
+        );
+    }
+    for s in skipped {
+        eprintln!("figure skipped: {s}");
+    }
+    Ok(())
+}
