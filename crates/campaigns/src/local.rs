@@ -131,8 +131,13 @@ pub fn run_local(
         .collect();
     let mut busy_elsewhere = Vec::new();
     let mut todo: VecDeque<String> = VecDeque::new();
+    // runs queued in a Slurm job array of this directory are left to it
+    let queued = crate::slurm::queued_runs(dir);
     for r in &manifest.runs {
         match r.state {
+            State::Pending | State::Failed if queued.contains(&r.id) => {
+                busy_elsewhere.push(r.id.clone())
+            }
             State::Pending => todo.push_back(r.id.clone()),
             State::Failed if opts.retry_failed => todo.push_back(r.id.clone()),
             State::Running => busy_elsewhere.push(r.id.clone()),

@@ -120,7 +120,7 @@ pub fn script(dir: &Path, name: &str, list: &Path, n: usize, opts: &SlurmOptions
 
 /// Runs still queued or running in Slurm from earlier submissions (`DIR/slurm/jobs.json`,
 /// checked with `squeue`); empty when squeue is not available.
-fn queued_runs(dir: &Path) -> Vec<String> {
+pub fn queued_runs(dir: &Path) -> Vec<String> {
     let Ok(text) = std::fs::read_to_string(dir.join("slurm").join("jobs.json")) else {
         return Vec::new();
     };
