@@ -542,16 +542,17 @@ fn at_threshold(pts: &[(f64, f64)], theta_t: f64) -> Option<f64> {
 
 /// Analyses a campaign's records.
 pub fn analyze(records: &[RunRecord]) -> CampaignAnalysis {
-    let mut groups: BTreeMap<String, Vec<&RunRecord>> = BTreeMap::new();
-    let mut verdicts = Vec::new();
-    for r in records {
-        groups.entry(r.condition_key()).or_default().push(r);
+    // (record index, record) per condition; verdicts are kept in record order
+    let mut groups: BTreeMap<String, Vec<(usize, &RunRecord)>> = BTreeMap::new();
+    let mut verdicts: Vec<Option<RunVerdict>> = vec![None; records.len()];
+    for (i, r) in records.iter().enumerate() {
+        groups.entry(r.condition_key()).or_default().push((i, r));
     }
     let mut conditions = Vec::new();
     for (key, runs) in &groups {
         let mut used = Vec::new();
         let mut ceased = 0;
-        for r in runs {
+        for &(i, r) in runs {
             let c = r.ceased();
             if c.is_some() {
                 ceased += 1;
@@ -566,9 +567,9 @@ pub fn analyze(records: &[RunRecord]) -> CampaignAnalysis {
                 c.as_ref().map(|c| format!("transport ceased: {c}"))
             };
             if excluded.is_none() {
-                used.push(*r);
+                used.push(r);
             }
-            verdicts.push(RunVerdict {
+            verdicts[i] = Some(RunVerdict {
                 id: r.id.clone(),
                 condition: key.clone(),
                 used: excluded.is_none(),
@@ -579,7 +580,7 @@ pub fn analyze(records: &[RunRecord]) -> CampaignAnalysis {
                     .map(|h| if h < 1.0 { "bedload" } else { "saltation" }.to_string()),
             });
         }
-        let r0 = runs[0];
+        let r0 = runs[0].1;
         let (tau_fit, free_slope, q_fit) = fit_condition(&used);
         let disagree = match (tau_fit, q_fit) {
             (Some(a), Some(b)) => match (a.theta_t_err, b.theta_t_err) {
@@ -646,7 +647,7 @@ pub fn analyze(records: &[RunRecord]) -> CampaignAnalysis {
     });
     CampaignAnalysis {
         conditions,
-        runs: verdicts,
+        runs: verdicts.into_iter().flatten().collect(),
     }
 }
 
@@ -913,7 +914,10 @@ impl CampaignAnalysis {
             .collect();
         let mut col: Vec<(f64, f64, f64)> = Vec::new(); // (x, y, f_s)
         for (v, r) in self.runs.iter().zip(records) {
-            if let (true, Some(q), Some(t)) = (v.used, r.q, theta_t.get(v.condition.as_str())) {
+            if let (true, Some(q), Some(t)) = (v.used, r.q, theta_t.get(v.condition.as_str()))
+                && r.theta > *t
+                && q.value > 0.0
+            {
                 col.push((r.theta - t, r.s.powf(-1.0 / 3.0) * q.value, f_s(r.s)));
             }
         }

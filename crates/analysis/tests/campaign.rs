@@ -7,7 +7,7 @@ use serde_json::json;
 
 /// Deterministic pseudo-noise in [-1, 1].
 fn noise(k: usize) -> f64 {
-    ((k as f64 * 12.9898).sin() * 43758.5453).fract() * 2.0 - 1.0
+    ((k as f64 * 12.9898).sin() * 43758.5453).rem_euclid(1.0) * 2.0 - 1.0
 }
 
 fn drag(re_c: f64, cd_inf: f64) -> DragInfo {
@@ -152,8 +152,17 @@ fn disagreement_and_per_law_conditions() {
         r.d_star *= 2.0;
     }
     recs.extend(other);
+    // interleave the two conditions: verdicts stay in record order
+    let n = recs.len() / 2;
+    let recs: Vec<RunRecord> = (0..n)
+        .flat_map(|k| [recs[k].clone(), recs[n + k].clone()])
+        .collect();
     let a = analyze(&recs);
     assert_eq!(a.conditions.len(), 2);
+    for (v, r) in a.runs.iter().zip(&recs) {
+        assert_eq!(v.id, r.id);
+        assert_eq!(v.condition, r.condition_key());
+    }
     let biased = a
         .conditions
         .iter()
