@@ -280,3 +280,22 @@ proptest! {
         prop_assert_eq!(expand(&c, Path::new(".")).unwrap().hash, e.hash);
     }
 }
+
+/// The shipped example campaign (comments on every field) parses and expands: 3 drag laws
+/// x 4 Shields numbers, each Θ a multiple of its own law's predicted threshold.
+#[test]
+fn the_example_campaign_expands() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../campaigns/example.ron");
+    let c = Campaign::read(&path).unwrap();
+    let e = expand(&c, path.parent().unwrap()).unwrap();
+    assert_eq!(e.runs.len(), 12);
+    assert!(e.warnings.is_empty(), "{:?}", e.warnings);
+    assert_eq!(e.runs[4].id, "s2000_ga10_th1.5xt_sph6-0_seed1");
+    for r in &e.runs {
+        assert!(r.scene.domain.length <= 2000.0);
+        let tt = r.condition.theta_t_predicted.unwrap();
+        assert!((r.condition.theta / tt - r.point.theta_over_threshold.unwrap()).abs() < 1e-12);
+    }
+    // Theta_t grows with D* above D*_min: the Re_c = 6 law (D* x 2) has the higher threshold
+    assert!(e.runs[4].condition.theta_t_predicted > e.runs[0].condition.theta_t_predicted);
+}
