@@ -210,24 +210,23 @@ pub fn summary(r: &RunReport, stop: &StopReason, prov: &Provenance) -> Value {
         })
     });
     let pred = laws::predict(&c, r.resolved.env.as_ref(), Some(r.resolved.theta));
+    let ds_drag = r.resolved.drag.as_ref().and_then(|d| d_star_of_drag(d, &c));
     let seed_laws = json!({
         "theta_t_general_16_1.6": q(pred.thresholds[0].theta_t_general, "1"),
+        "theta_t_general_16_1.6_with_D_star_drag": ds_drag.map_or(Value::Null, |ds| {
+            q(laws::kinematics::threshold_theta(c.s, c.ga, ds), "1")
+        }),
         "Q_plus_eq_Q": q(pred.rates[0].q_plus_saltation, "rho_p nu"),
         "Q_plus_eq_Qgeneral": q(pred.rates[0].q_plus_general, "rho_p nu"),
         "regime": format!("{:?}", pred.regime),
-        "note": "the seed's scaling laws with the simulation fit (16, 1.6), for comparison",
+        "note": "the seed's scaling laws with the simulation fit (16, 1.6), for comparison; theta_t_general_16_1.6 uses the standard D* (Re_c = 24), ..._with_D_star_drag the D* of the run's drag law",
     });
     let drag = r
         .resolved
         .drag
         .as_ref()
         .map_or(Value::Null, |d| drag_json(d, &c));
-    let d_star_drag = r
-        .resolved
-        .drag
-        .as_ref()
-        .and_then(|d| d_star_of_drag(d, &c))
-        .map_or(Value::Null, |v| q(v, "1"));
+    let d_star_drag = ds_drag.map_or(Value::Null, |v| q(v, "1"));
     let records: Vec<Value> = r
         .records
         .iter()
