@@ -141,6 +141,17 @@ impl Manifest {
         self.write(dir)
     }
 
+    /// Re-reads one run's state from its directory (the manifest is not written).
+    pub fn refresh_run(&mut self, dir: &Path, id: &str) {
+        let host = crate::hostname();
+        if let Some(r) = self.runs.iter_mut().find(|r| r.id == id) {
+            let st = read_state(&dir.join("runs").join(&r.id), r.checkpoint_every, &host);
+            apply_state(r, &st);
+        }
+        self.counts = Self::counts(&self.runs);
+        self.updated_unix = crate::now_unix();
+    }
+
     /// Writes `manifest.json` and `manifest.csv` atomically.
     pub fn write(&self, dir: &Path) -> Result<(), CampaignError> {
         write_atomic(

@@ -177,7 +177,7 @@ pub fn run_local(
                 .open(rd.join("run.log"))
                 .map_err(|e| io_err(&rd.join("run.log"), e))?;
             let err = log.try_clone().map_err(|e| io_err(&rd, e))?;
-            let child = Command::new(&opts.binary)
+            let spawned = Command::new(&opts.binary)
                 .arg("run")
                 .arg("--resume")
                 .arg(&rd)
@@ -188,8 +188,24 @@ pub fn run_local(
                 .stdout(log)
                 .stderr(err)
                 .process_group(0)
-                .spawn()
-                .map_err(|e| io_err(&opts.binary, format!("cannot start saltus: {e}")))?;
+                .spawn();
+            let child = match spawned {
+                Ok(c) => c,
+                Err(e) => {
+                    // the others go on; this run is marked with the reason
+                    let reason = format!("cannot start {}: {e}", opts.binary.display());
+                    write_status(&rd, "failed", &reason, before.sim_time)?;
+                    manifest.refresh_run(dir, &id);
+                    manifest.write(dir)?;
+                    on_event(&Event::Ended {
+                        id,
+                        state: State::Failed,
+                        reason,
+                        wall: 0.0,
+                    });
+                    continue;
+                }
+            };
             on_event(&Event::Started {
                 id: id.clone(),
                 resumed: before.has_checkpoint,
@@ -250,7 +266,8 @@ pub fn run_local(
                 reason: st.reason.clone(),
                 wall: a.started.elapsed().as_secs_f64(),
             });
-            manifest.refresh(dir)?;
+            manifest.refresh_run(dir, &a.id);
+            manifest.write(dir)?;
         }
         let done_looping = active.is_empty() && (stopping || todo.is_empty());
         if done_looping || last_tick.elapsed() >= Duration::from_secs(1) {

@@ -74,7 +74,20 @@ pub fn stale_after(checkpoint_every: f64) -> f64 {
 /// this host whose process is gone is pending at once.
 pub fn read_state(dir: &Path, checkpoint_every: f64, host: &str) -> RunState {
     let has_checkpoint = dir.join("checkpoint.bin").exists();
-    let summary = read_json(&dir.join("summary.json"));
+    let status = read_json(&dir.join("status.json"));
+    // summary.json (large: it holds the error-versus-time records) only when it can matter:
+    // a final state's stationarity, or no status.json at all
+    let final_state = status.as_ref().is_some_and(|v| {
+        matches!(
+            v.get("state").and_then(Value::as_str),
+            Some("finished" | "unstable")
+        )
+    });
+    let summary = if status.is_none() || final_state {
+        read_json(&dir.join("summary.json"))
+    } else {
+        None
+    };
     let stationary = summary
         .as_ref()
         .and_then(|s| s.get("equilibration")?.get("stationary")?.as_bool());
@@ -87,7 +100,7 @@ pub fn read_state(dir: &Path, checkpoint_every: f64, host: &str) -> RunState {
         pid: None,
         host: None,
     };
-    if let Some(v) = read_json(&dir.join("status.json")) {
+    if let Some(v) = status {
         let word = v.get("state").and_then(Value::as_str).unwrap_or("");
         let reason = v
             .get("reason")
