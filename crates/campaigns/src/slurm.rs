@@ -102,7 +102,7 @@ pub fn script(dir: &Path, name: &str, list: &Path, n: usize, opts: &SlurmOptions
     for e in &s.extra {
         t.push_str(&format!("#SBATCH {e}\n"));
     }
-    t.push_str("set -euo pipefail\n");
+    t.push_str("set -uo pipefail\n");
     t.push_str(&format!("LIST={}\n", sh_quote(&list.display().to_string())));
     t.push_str(&format!(
         "RUNS={}\n",
@@ -112,9 +112,25 @@ pub fn script(dir: &Path, name: &str, list: &Path, n: usize, opts: &SlurmOptions
     t.push_str("[ -n \"$ID\" ] || { echo \"no run for array index $SLURM_ARRAY_TASK_ID in $LIST\" >&2; exit 1; }\n");
     t.push_str("echo \"saltus task ${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID} on $(hostname): $RUNS/$ID\"\n");
     t.push_str(&format!(
-        "exec {} run --resume \"$RUNS/$ID\" --threads \"${{SLURM_CPUS_PER_TASK:-{cpus}}}\" --quiet\n",
+        "BIN={}\n",
         sh_quote(&opts.binary.display().to_string())
     ));
+    t.push_str(
+        "# Slurm ends a task with SIGTERM (time limit, preemption): saltus run checkpoints and\n",
+    );
+    t.push_str(
+        "# exits 4, and so does this script. Exit 4 for any other reason (the scene's own\n",
+    );
+    t.push_str("# wall-clock limit per invocation) resumes at once, within the task's time.\n");
+    t.push_str("stop=0\ntrap 'stop=1' TERM\n");
+    t.push_str("for attempt in $(seq 100); do\n");
+    t.push_str(&format!(
+        "  \"$BIN\" run --resume \"$RUNS/$ID\" --threads \"${{SLURM_CPUS_PER_TASK:-{cpus}}}\" --quiet\n"
+    ));
+    t.push_str("  rc=$?\n");
+    t.push_str("  if [ \"$rc\" -ne 4 ] || [ \"$stop\" -eq 1 ]; then exit \"$rc\"; fi\n");
+    t.push_str("  echo \"run stopped resumably (attempt $attempt); resuming\"\n");
+    t.push_str("done\nexit 4\n");
     t
 }
 
