@@ -2,7 +2,7 @@
 
 use clap::{Parser, Subcommand};
 
-use saltus_cli::{bench, fit, predict, run};
+use saltus_cli::{analyze, bench, fit, predict, run, sweep};
 
 /// saltus: DEM-RANS sediment transport on any planet.
 #[derive(Debug, Parser)]
@@ -24,6 +24,10 @@ enum Command {
     Run(run::RunArgs),
     /// Print the default scene with a comment on every field.
     Scene,
+    /// Run a campaign (locally or as a Slurm job array); `saltus sweep status DIR` reports it.
+    Sweep(Box<sweep::SweepArgs>),
+    /// Thresholds, regimes, tables and figures of a campaign directory or records file.
+    Analyze(analyze::AnalyzeArgs),
 }
 
 fn main() {
@@ -35,6 +39,9 @@ fn main() {
         // 0 finished, 3 unstable, 4 interrupted (resumable); errors are 1
         Command::Run(a) => run::run(a),
         Command::Scene => run::print_scene().map(|()| 0),
+        // 0 all done, 1 runs failed or unstable (or bad input), 4 interrupted / runs left
+        Command::Sweep(a) => sweep::run(a),
+        Command::Analyze(a) => analyze::run(a).map(|()| 0),
     };
     match result {
         Ok(code) => std::process::exit(code),
