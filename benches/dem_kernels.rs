@@ -36,7 +36,7 @@ fn bed(n: usize) -> Dem<Linear> {
         );
     }
     let model = LinearSpringDashpot {
-        stiffness: 2e5,
+        stiffness: Some(2e5),
         tangential: Tangential::Spring {
             stiffness_ratio: 2.0 / 7.0,
             damping_ratio: 0.5,

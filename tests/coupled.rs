@@ -210,7 +210,9 @@ fn stiff_and_extreme_cases_stay_stable_short() {
         let stop = sim.run(&mut ());
         assert_eq!(stop, StopReason::Duration, "{file}: {stop:?}");
         let r = sim.report();
-        assert!(r.max_overlap < 0.05, "{file}: overlap {}", r.max_overlap);
+        // the run maximum over every contact and step (not the last step's value)
+        let ov = r.contact.run_max_overlap;
+        assert!(ov < 0.05, "{file}: run-maximum overlap {ov}");
         assert!(r.last.q.0.is_finite(), "{file}");
         // two-way exchange is momentum-conservative: with the fluid's own acceleration
         // added back, τ_f + τ_g = τ to the Newton linearisation of the stress
@@ -227,7 +229,7 @@ fn stiff_and_extreme_cases_stay_stable_short() {
         let utop = *f.u_final.last().unwrap();
         eprintln!(
             "{file}: Q = {:.3e}, u_top = {utop:.3}, u_min = {umin:.3e}, overlap {:.3e}",
-            r.last.q.0, r.max_overlap
+            r.last.q.0, r.contact.run_max_overlap
         );
         assert!(f.u_final.iter().all(|u| u.is_finite()), "{file}");
         // the flow is forward: the fluid above the bed moves downstream
@@ -284,10 +286,12 @@ fn long_stiff_and_extreme_cases() {
         let r = sim.report();
         eprintln!(
             "{file}: {stop:?} after {:.1} of {t} sqrt(d/g~), {:.0} s wall, Q = {:.4e} +- {:.1e}, max overlap {:.3e} d, balance {:?}",
-            r.time, r.wall, r.last.q.0, r.last.q.1, r.max_overlap, r.balance
+            r.time, r.wall, r.last.q.0, r.last.q.1, r.contact.run_max_overlap, r.balance
         );
         assert_eq!(stop, StopReason::Duration, "{file}");
-        assert!(r.max_overlap < 0.05, "{file}: overlap {}", r.max_overlap);
+        // the run maximum over every contact and step (not the last step's value)
+        let ov = r.contact.run_max_overlap;
+        assert!(ov < 0.05, "{file}: run-maximum overlap {ov}");
         let (res, _) = r.residual.unwrap();
         assert!(res < 1e-9, "{file}: residual {res}");
     }
@@ -319,4 +323,26 @@ fn long_default_scene_momentum_balance() {
         bal < 0.02,
         "max |tau_f + tau_g - tau|/tau = {bal} at z = {z}"
     );
+}
+
+/// The raw steady momentum balance τ_f(z) + τ_g(z) = τ (physics notes §7.7: within 1 % in a
+/// steady state), with nothing added back: on a case that becomes steady within the window,
+/// the stiff creeping-bedload scene (laminar Couette flow over a creeping bed; the fluid's
+/// viscous time over the column is ~1 √(d/g̃)). This checks the physics of the exchange
+/// (what the grains get, the fluid loses, and the bed carries the rest), not only the solver.
+#[test]
+fn raw_momentum_balance_closes_in_a_steady_bedload_case() {
+    let mut s = scene_file("stiff_creeping_bedload.ron");
+    s.domain.length = 30.0;
+    s.time.spin_up = 2.0;
+    s.time.duration = 4.0;
+    let mut sim = build(s, Path::new("."), None, |_, _| {}).unwrap();
+    assert_eq!(sim.run(&mut ()), StopReason::Duration);
+    let r = sim.report();
+    let (bal, z) = r.balance.unwrap();
+    eprintln!(
+        "raw balance {bal:.2e} at z = {z:.2} d; solver residual {:?}",
+        r.residual
+    );
+    assert!(bal < 0.01, "raw momentum balance {bal:.3e} at z = {z:.2} d");
 }

@@ -94,7 +94,7 @@ fn uniform_table(u: f64, height: f64) -> VelocityTable {
 #[test]
 fn grain_held_by_contacts_receives_f_dt() {
     let model = LinearSpringDashpot {
-        stiffness: 2e5,
+        stiffness: Some(2e5),
         tangential: Tangential::Spring {
             stiffness_ratio: 2.0 / 7.0,
             damping_ratio: 0.5,

@@ -1077,14 +1077,21 @@ impl CampaignAnalysis {
     ) -> Result<Vec<String>, AnalysisError> {
         let mut skipped = Vec::new();
         for (stem, fig) in self.figures(records) {
-            let has_data = fig
+            let positive =
+                |s: &&crate::plot::Series| s.points.iter().any(|p| p.0 > 0.0 && p.1 > 0.0);
+            // the laws' curves are drawn even without simulated points (a partial campaign
+            // still shows where its points will go); nothing drawable at all is skipped
+            if !fig.series.iter().any(|s| positive(&s)) {
+                skipped.push(format!("{stem}: no data"));
+                continue;
+            }
+            if !fig
                 .series
                 .iter()
                 .filter(|s| s.markers)
-                .any(|s| s.points.iter().any(|p| p.0 > 0.0 && p.1 > 0.0));
-            if !has_data {
-                skipped.push(format!("{stem}: no data"));
-                continue;
+                .any(|s| positive(&s))
+            {
+                skipped.push(format!("{stem}: no simulated points yet (the laws only)"));
             }
             fig.save_png(&dir.join(format!("{stem}.png")), (900, 640))?;
             fig.save_svg(&dir.join(format!("{stem}.svg")), (900, 640))?;

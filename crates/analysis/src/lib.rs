@@ -5,6 +5,7 @@
 //! * [`laws`]: the seed's cessation-threshold and transport-rate laws, dimensionless and
 //!   dimensional (with the seed's misprinted prefactors corrected), validity warnings, and
 //!   [`laws::predict`], the calculator behind `saltus predict`;
+//! * [`equilibrium`]: where a time series becomes stationary (Chodera 2016; MSER);
 //! * [`fit`]: the recommended extrapolation Q = c1(u*² − u*t²) + c2(u*² − u*t²)² by
 //!   nonlinear least squares with uncertainties;
 //! * [`stats`]: the seed's layer averages, transport rate, grain-borne stresses, bed surface,
@@ -16,6 +17,7 @@
 #![warn(missing_docs)]
 
 pub mod campaign;
+pub mod equilibrium;
 pub mod fit;
 pub mod laws;
 pub mod plot;

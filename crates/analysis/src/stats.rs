@@ -92,6 +92,62 @@ impl ProfileAccumulator {
         (((z - self.z0) / self.dz).floor().max(0.0) as usize).min(self.len() - 1)
     }
 
+    /// An empty accumulator with the same bins.
+    pub fn empty_like(&self) -> Self {
+        let n = self.len();
+        Self {
+            dz: self.dz,
+            z0: self.z0,
+            area: self.area,
+            samples: 0,
+            m: vec![0.0; n],
+            mvx: vec![0.0; n],
+            mvx2: vec![0.0; n],
+            mvz2: vec![0.0; n],
+            max: vec![0.0; n],
+            maz: vec![0.0; n],
+            mz: vec![0.0; n],
+        }
+    }
+
+    /// Adds the sums of `other` (same bins).
+    pub fn add(&mut self, other: &ProfileAccumulator) {
+        for (a, b) in [
+            (&mut self.m, &other.m),
+            (&mut self.mvx, &other.mvx),
+            (&mut self.mvx2, &other.mvx2),
+            (&mut self.mvz2, &other.mvz2),
+            (&mut self.max, &other.max),
+            (&mut self.maz, &other.maz),
+            (&mut self.mz, &other.mz),
+        ] {
+            for (x, y) in a.iter_mut().zip(b) {
+                *x += y;
+            }
+        }
+        self.samples += other.samples;
+    }
+
+    /// The seven sum columns in a fixed order (m, m v_x, m v_x², m v_z², m a_x, m a_z, m z).
+    pub fn columns(&self) -> [&Vec<f64>; 7] {
+        [
+            &self.m, &self.mvx, &self.mvx2, &self.mvz2, &self.max, &self.maz, &self.mz,
+        ]
+    }
+
+    /// The same columns, mutable.
+    pub fn columns_mut(&mut self) -> [&mut Vec<f64>; 7] {
+        [
+            &mut self.m,
+            &mut self.mvx,
+            &mut self.mvx2,
+            &mut self.mvz2,
+            &mut self.max,
+            &mut self.maz,
+            &mut self.mz,
+        ]
+    }
+
     /// Adds one sample (all grains at one instant), in the given order.
     pub fn add_sample(&mut self, grains: impl IntoIterator<Item = GrainSample>) {
         for g in grains {

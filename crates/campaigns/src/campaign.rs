@@ -800,7 +800,7 @@ fn make_run(
                 ));
             }
             if let Some(v) = p.stiffness {
-                m.stiffness = v;
+                m.stiffness = Some(v);
             }
             if let Some(v) = p.restitution {
                 m.restitution = v;
@@ -818,7 +818,7 @@ fn make_run(
                 ));
             }
             if let Some(v) = p.young {
-                m.young = v;
+                m.young = Some(v);
             }
             if let Some(v) = p.restitution {
                 m.restitution = v;

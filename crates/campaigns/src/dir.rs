@@ -93,14 +93,23 @@ fn drag_params(d: &Option<DragModel>) -> (String, f64, f64) {
     }
 }
 
+/// The run's contact model as resolved (a stiffness left to the condition is the value it
+/// gets).
 fn contact_params(s: &Scene) -> (String, f64, f64, f64) {
-    match &s.contact {
-        saltus_dem_core::ContactChoice::Linear(m) => {
-            ("linear".into(), m.stiffness, m.restitution, m.friction)
-        }
-        saltus_dem_core::ContactChoice::HertzMindlin(m) => {
-            ("hertz_mindlin".into(), m.young, m.restitution, m.friction)
-        }
+    let contact = s.resolve().map_or(s.contact, |r| r.contact);
+    match &contact {
+        saltus_dem_core::ContactChoice::Linear(m) => (
+            "linear".into(),
+            m.stiffness.unwrap_or(f64::NAN),
+            m.restitution,
+            m.friction,
+        ),
+        saltus_dem_core::ContactChoice::HertzMindlin(m) => (
+            "hertz_mindlin".into(),
+            m.young.unwrap_or(f64::NAN),
+            m.restitution,
+            m.friction,
+        ),
     }
 }
 

@@ -105,7 +105,7 @@ fn an_inline_base_and_contact_axes() {
     );
     match e.runs[1].scene.contact {
         saltus_dem_core::ContactChoice::Linear(m) => {
-            assert_eq!((m.stiffness, m.restitution), (2e5, 0.5))
+            assert_eq!((m.stiffness, m.restitution), (Some(2e5), 0.5))
         }
         _ => panic!("linear"),
     }
@@ -143,7 +143,7 @@ fn bad_input_names_the_field_and_the_value() {
     let e = err("Campaign(version: 2)");
     assert!(e.contains("version 2"), "{e}");
     let e = err(
-        "Campaign(version: 1, axes: (re_c: List([6])), base: Inline(version: 1, seed: 1, environment: Dimensionless(s: 2000, ga: 10, theta: 0.05), contact: Linear(stiffness: 5000, restitution: 0.9, friction: 0.5, tangential: ViscousCoulomb(damping_ratio: 1)), domain: (length: 30, height: 40, bed_layers: 4), time: (spin_up: 1, duration: 1)))",
+        "Campaign(version: 1, axes: (re_c: List([6])), base: Inline(version: 1, seed: 1, environment: Dimensionless(s: 2000, ga: 10, theta: 0.05), contact: Linear(stiffness: Some(5000), restitution: 0.9, friction: 0.5, tangential: ViscousCoulomb(damping_ratio: 1)), domain: (length: 30, height: 40, bed_layers: 4), time: (spin_up: 1, duration: 1)))",
     );
     assert!(e.contains("re_c") && e.contains("no flow"), "{e}");
     let e = err("Campaign(version: 1, sizing: (grains_in_flight: 0))");

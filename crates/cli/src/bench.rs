@@ -70,7 +70,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
 /// gamma_t = gamma_n/2, mu = 0.5, e = 0.9.
 fn bench_contact() -> LinearSpringDashpot {
     LinearSpringDashpot {
-        stiffness: 2e5,
+        stiffness: Some(2e5),
         restitution: 0.9,
         friction: 0.5,
         tangential: Tangential::Spring {

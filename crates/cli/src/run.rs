@@ -774,13 +774,31 @@ fn print_summary(report: &RunReport, stop: &StopReason, dir: &Path) {
                 "n/a".to_string()
             }
         };
+        let err = report.stationarity.as_ref().map_or(last.q.1, |st| st.q.1);
         crate::outln!(
             "  Q = {:.4e} +- {} rho_p d sqrt(g~ d)   (Q+ = {:.4e} +- {})",
             q.q,
-            pm(last.q.1),
+            pm(err),
             plus.mass_flux(q.q),
-            pm(plus.mass_flux(last.q.1))
+            pm(plus.mass_flux(err))
         );
+        if let Some(st) = &report.stationarity {
+            crate::outln!(
+                "  stationary from t = {:.1} sqrt(d/g~) (averages from the block at {:.1}: {} samples, {:.0} effectively independent){}",
+                st.t_detected,
+                st.t_kept,
+                st.samples_kept,
+                st.detection.n_eff,
+                if st.detection.stationary {
+                    String::new()
+                } else {
+                    format!(
+                        "\n  warning: NOT stationary: {}",
+                        st.detection.reason.as_deref().unwrap_or("")
+                    )
+                }
+            );
+        }
         if let Some(line) = error_history(&report.records) {
             crate::outln!("{line}");
         }
@@ -801,8 +819,24 @@ fn print_summary(report: &RunReport, stop: &StopReason, dir: &Path) {
         }
         if let Some((res, _)) = report.residual {
             crate::outln!(
-                "    of which not the fluid's own acceleration over the window: {res:.2e}"
+                "    solver residual (the fluid's own momentum change added back; checks the solver, not the physics): {res:.2e}"
             );
+        }
+        let c = &report.contact;
+        crate::outln!(
+            "  contacts: largest overlap {:.2e} d, impacts {} (peak overlap p99 {}), grains in flight {:.1}, intermittency {:.2}, mean hop {:.0} d (L = {:.0} d), top hits {}",
+            c.run_max_overlap,
+            c.impacts,
+            c.impact_peak_quantile(0.99)
+                .map_or("n/a".into(), |p| format!("{p:.2e} d")),
+            report.flight.mean_in_flight,
+            report.flight.intermittency,
+            report.flight.mean_hop_length,
+            report.scene.domain.length,
+            c.top_hits
+        );
+        for w in &report.warnings {
+            crate::outln!("  warning: {w}");
         }
         if last.samples < 2 {
             crate::outln!(

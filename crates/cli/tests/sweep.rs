@@ -122,11 +122,17 @@ fn a_tiny_campaign_runs_end_to_end_and_is_never_redone() {
         "runs.json",
         "ut_vs_dstar.png",
         "ut_vs_dstar.svg",
-        "q_collapse.png",
         "phase_space.svg",
     ] {
         assert!(out.join("analysis").join(f).exists(), "{f}");
     }
+    // the Q collapse needs a threshold estimate, which these 2-unit transients need not give:
+    // then the figure is skipped with a note
+    assert!(
+        out.join("analysis").join("q_collapse.png").exists()
+            || format!("{o}{e}").contains("figure skipped: q_collapse"),
+        "{o}\n{e}"
+    );
     let again = dir.join("again");
     let (code, _, e) = saltus(&["analyze", s(&out.join("records.json")), "--out", s(&again)]);
     assert_eq!(code, 0, "{e}");

@@ -57,26 +57,31 @@ pub fn write<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure>(
             w.u64(1);
             w.f64s(f.column.velocity());
             w.u64(f.steps_since_update as u64);
-            w.f64s(&f.tau_f_sum);
-            w.f64s(&f.force_sum);
-            w.f64s(&f.phi_sum);
-            w.f64s(&f.u_sum);
-            w.f64s(&f.accel_sum);
-            w.u64(f.samples);
             w.f64s(&f.buffers.phi);
             w.f64s(&f.buffers.force);
             w.f64s(&f.buffers.beta);
         }
     }
-    let p = &sim.stats.profile;
-    w.u64(p.samples);
-    for col in [&p.m, &p.mvx, &p.mvx2, &p.mvz2, &p.max, &p.maz, &p.mz] {
-        w.f64s(col);
-    }
     let s = &sim.stats;
-    for col in [&s.t, &s.q, &s.tau_g0, &s.m0] {
+    w.u64(s.blocks.len() as u64);
+    for b in &s.blocks {
+        w.f64(b.t_start);
+        w.u64(b.profile.samples);
+        for col in b.profile.columns() {
+            w.f64s(col);
+        }
+        w.u64(b.fluid.samples);
+        for col in b.fluid.columns() {
+            w.f64s(col);
+        }
+    }
+    for col in [&s.t, &s.q, &s.tau_g0, &s.m0, &s.in_flight] {
         w.f64s(col);
     }
+    w.f64(s.flight.distance);
+    w.u64(s.flight.takeoffs);
+    let flying: Vec<u32> = s.flight.flying.iter().map(|&b| b as u32).collect();
+    w.u32s(&flying);
     w.f64(s.bed_surface);
     let flat: Vec<f64> = s
         .records
@@ -129,9 +134,9 @@ pub struct Checkpoint {
     /// DEM state.
     pub dem: DemState,
     fluid: Option<FluidSaved>,
-    profile_samples: u64,
-    profile: Vec<Vec<f64>>,
+    blocks: Vec<BlockSaved>,
     series: Vec<Vec<f64>>,
+    flight: (f64, u64, Vec<bool>),
     bed_surface: f64,
     records: Vec<f64>,
     mixing_length: Option<Vec<f64>>,
@@ -141,9 +146,15 @@ pub struct Checkpoint {
 struct FluidSaved {
     u: Vec<f64>,
     steps_since_update: u32,
-    sums: [Vec<f64>; 5],
-    samples: u64,
     buffers: [Vec<f64>; 3],
+}
+
+struct BlockSaved {
+    t_start: f64,
+    profile_samples: u64,
+    profile: Vec<Vec<f64>>,
+    fluid_samples: u64,
+    fluid: Vec<Vec<f64>>,
 }
 
 /// Reads checkpoint bytes and checks they belong to `scene`.
@@ -155,22 +166,37 @@ pub fn read(bytes: &[u8], scene: &Scene) -> Result<Checkpoint, CouplingError> {
     let fluid = if r.u64()? == 1 {
         let u = r.f64s()?;
         let steps = r.u64()? as u32;
-        let sums = [r.f64s()?, r.f64s()?, r.f64s()?, r.f64s()?, r.f64s()?];
-        let samples = r.u64()?;
         let buffers = [r.f64s()?, r.f64s()?, r.f64s()?];
         Some(FluidSaved {
             u,
             steps_since_update: steps,
-            sums,
-            samples,
             buffers,
         })
     } else {
         None
     };
-    let profile_samples = r.u64()?;
-    let profile = (0..7).map(|_| r.f64s()).collect::<Result<Vec<_>, _>>()?;
-    let series = (0..4).map(|_| r.f64s()).collect::<Result<Vec<_>, _>>()?;
+    let nb = r.u64()? as usize;
+    let mut blocks = Vec::with_capacity(nb.min(1 << 20));
+    for _ in 0..nb {
+        let t_start = r.f64()?;
+        let profile_samples = r.u64()?;
+        let profile = (0..7).map(|_| r.f64s()).collect::<Result<Vec<_>, _>>()?;
+        let fluid_samples = r.u64()?;
+        let fluid = (0..5).map(|_| r.f64s()).collect::<Result<Vec<_>, _>>()?;
+        blocks.push(BlockSaved {
+            t_start,
+            profile_samples,
+            profile,
+            fluid_samples,
+            fluid,
+        });
+    }
+    let series = (0..5).map(|_| r.f64s()).collect::<Result<Vec<_>, _>>()?;
+    let flight = (
+        r.f64()?,
+        r.u64()?,
+        r.u32s()?.into_iter().map(|b| b != 0).collect(),
+    );
     let bed_surface = r.f64()?;
     let records = r.f64s()?;
     let phase = match r.u64()? {
@@ -185,9 +211,9 @@ pub fn read(bytes: &[u8], scene: &Scene) -> Result<Checkpoint, CouplingError> {
     Ok(Checkpoint {
         dem,
         fluid,
-        profile_samples,
-        profile,
+        blocks,
         series,
+        flight,
         bed_surface,
         records,
         mixing_length,
@@ -218,7 +244,7 @@ pub fn restore<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure>(
     match (sim.fluid.as_mut(), ck.fluid) {
         (Some(f), Some(s)) => {
             let n = f.column.grid().len();
-            if s.u.len() != n || s.sums.iter().chain(&s.buffers).any(|v| v.len() != n) {
+            if s.u.len() != n || s.buffers.iter().any(|v| v.len() != n) {
                 return Err(bad());
             }
             f.column.set_velocity(&s.u)?;
@@ -227,13 +253,6 @@ pub fn restore<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure>(
             }
             f.refresh_table();
             f.steps_since_update = s.steps_since_update;
-            let [a, b, c, d, e] = s.sums;
-            f.tau_f_sum = a;
-            f.force_sum = b;
-            f.phi_sum = c;
-            f.u_sum = d;
-            f.accel_sum = e;
-            f.samples = s.samples;
             let [p, q, r] = s.buffers;
             f.buffers.phi = p;
             f.buffers.force = q;
@@ -242,28 +261,53 @@ pub fn restore<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure>(
         (None, None) => {}
         _ => return Err(bad()),
     }
-    let p = &mut sim.stats.profile;
-    if ck.profile.iter().any(|c| c.len() != p.len()) {
-        return Err(bad());
-    }
-    p.samples = ck.profile_samples;
-    let mut cols = ck.profile.into_iter();
-    for dst in [
-        &mut p.m,
-        &mut p.mvx,
-        &mut p.mvx2,
-        &mut p.mvz2,
-        &mut p.max,
-        &mut p.maz,
-        &mut p.mz,
-    ] {
-        *dst = cols.next().ok_or_else(bad)?;
+    let cells = sim.stats.fluid_cells;
+    let mut blocks = Vec::with_capacity(ck.blocks.len());
+    for b in ck.blocks {
+        let mut p = sim.stats.empty_profile.clone();
+        if b.profile.iter().any(|c| c.len() != p.len()) || b.fluid.iter().any(|c| c.len() != cells)
+        {
+            return Err(bad());
+        }
+        p.samples = b.profile_samples;
+        for (dst, src) in p.columns_mut().into_iter().zip(b.profile) {
+            *dst = src;
+        }
+        let mut f = crate::window::FluidSums::new(cells);
+        f.samples = b.fluid_samples;
+        let mut cols = b.fluid.into_iter();
+        for dst in [
+            &mut f.tau_f,
+            &mut f.force,
+            &mut f.phi,
+            &mut f.u,
+            &mut f.accel,
+        ] {
+            *dst = cols.next().ok_or_else(bad)?;
+        }
+        blocks.push(crate::window::Block {
+            t_start: b.t_start,
+            profile: p,
+            fluid: f,
+        });
     }
     let mut ser = ck.series.into_iter();
     let s = &mut sim.stats;
-    for dst in [&mut s.t, &mut s.q, &mut s.tau_g0, &mut s.m0] {
+    s.blocks = blocks;
+    for dst in [
+        &mut s.t,
+        &mut s.q,
+        &mut s.tau_g0,
+        &mut s.m0,
+        &mut s.in_flight,
+    ] {
         *dst = ser.next().ok_or_else(bad)?;
     }
+    s.flight = crate::sim::FlightSums {
+        distance: ck.flight.0,
+        takeoffs: ck.flight.1,
+        flying: ck.flight.2,
+    };
     s.bed_surface = ck.bed_surface;
     s.records = ck
         .records

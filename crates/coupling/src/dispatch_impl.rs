@@ -26,7 +26,8 @@ pub trait Visit {
 /// DEM-only scenes get placeholder fluid plugins that are never used.
 pub fn dispatch<V: Visit>(scene: &Scene, v: V) -> Result<V::Out, CouplingError> {
     let resolved = scene.resolve()?;
-    let contact = scene.contact;
+    // the contact model with a stiffness the scene leaves to the condition filled in
+    let contact = resolved.contact;
     macro_rules! with_contact {
         ($d:expr, $t:expr) => {
             match contact {
@@ -153,10 +154,12 @@ impl<D: DragLaw + 'static, C: ContactModel + Copy + 'static, T: TurbulenceClosur
                 h.u64(v.to_bits());
             }
         }
-        let p = &self.stats.profile;
-        for col in [&p.m, &p.mvx, &p.max] {
-            for v in col.iter() {
-                h.u64(v.to_bits());
+        for b in &self.stats.blocks {
+            let p = &b.profile;
+            for col in [&p.m, &p.mvx, &p.max] {
+                for v in col.iter() {
+                    h.u64(v.to_bits());
+                }
             }
         }
         for v in &self.stats.q {

@@ -26,6 +26,7 @@ pub mod prepare;
 mod ron_context;
 pub mod scene;
 mod sim;
+pub mod window;
 
 pub use dispatch_impl::{
     Runnable, Visit, WithContact, WithDrag, build, build_with_contact, build_with_drag, dispatch,
@@ -37,8 +38,8 @@ pub use scene::{
     Limits, OutputSpec, Resolved, SCENE_VERSION, Scene, SceneSize, TimeSpec,
 };
 pub use sim::{
-    Clock, Control, ErrorRecord, FluidPart, Phase, SERIAL_BELOW_GRAINS, Simulation, Stats,
-    StopReason,
+    Clock, Control, ErrorRecord, FLIGHT_HEIGHT, FlightSums, FluidPart, Phase, SERIAL_BELOW_GRAINS,
+    Simulation, Stats, StopReason,
 };
 
 pub use saltus_dem_core::ContactModel;

@@ -10,12 +10,13 @@ use serde_json::{Value, json};
 use saltus_analysis::laws;
 use saltus_analysis::plot::{Band, Figure, Series, save_panels_png};
 use saltus_analysis::stats::{Profiles, TransportQuantities, regime};
-use saltus_dem_core::{ContactModel, Grains};
+use saltus_dem_core::{ContactModel, ContactStats, Grains};
 use saltus_drag_laws::{DragLaw, DragModel};
 use saltus_fluid_rans::TurbulenceClosure;
 use saltus_units::internal::{PlusConversion, Scales};
 
 use crate::sim::{ErrorRecord, Simulation, StopReason};
+use crate::window::{self, FluidSums, Stationarity};
 use crate::{CouplingError, Resolved, Scene};
 
 /// The fluid's time-averaged profiles (at the statistics samples).
@@ -76,10 +77,42 @@ pub struct RunReport {
     pub last: ErrorRecord,
     /// Momentum balance: (largest |τ_f + τ_g − τ|/τ, at z).
     pub balance: Option<(f64, f64)>,
-    /// The balance with the fluid's own momentum change added back (consistency of the
-    /// exchange): (largest relative residual, at z).
+    /// The balance with the fluid's own momentum change added back, (largest relative
+    /// residual, at z): it adds back exactly the discrete equation's terms, so it checks the
+    /// solver and the exchange bookkeeping (the fluid receives exactly minus what the grains
+    /// got), not the physics.
     pub residual: Option<(f64, f64)>,
+    /// Where Q became stationary and the estimates over the part kept.
+    pub stationarity: Option<Stationarity>,
+    /// Contact diagnostics of the whole run (run-maximum overlap, impacts, ...).
+    pub contact: ContactStats,
+    /// Flight diagnostics over the part of the window kept.
+    pub flight: FlightReport,
+    /// Whether transport ceased during the window (see [`FlightReport`]).
+    pub transport_ceased: Option<bool>,
+    /// Warnings about how far to trust the run.
+    pub warnings: Vec<String>,
 }
+
+/// Flight diagnostics (grains in flight: centre more than [`crate::FLIGHT_HEIGHT`] above the
+/// bed-surface estimate).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FlightReport {
+    /// Mean number of grains in flight over the samples kept.
+    pub mean_in_flight: f64,
+    /// Fraction of the samples kept with no grain in flight (intermittency).
+    pub intermittency: f64,
+    /// Mean hop length: distance flown / take-offs over the whole window (d); NaN without
+    /// take-offs.
+    pub mean_hop_length: f64,
+    /// Take-offs counted.
+    pub takeoffs: u64,
+}
+
+/// Transport counts as ceased when the mean Q over the last fifth of the samples is below
+/// this fraction of its mean over the whole window (a finite box near the threshold can lose
+/// its last grains in flight; eq. (taug) then no longer applies).
+pub const CEASED_FRACTION: f64 = 0.05;
 
 impl RunReport {
     /// Collects the report of a simulation.
@@ -88,32 +121,79 @@ impl RunReport {
     ) -> Self {
         let g = sim.dem.grains();
         let glued = g.glued_count();
-        let profiles = (sim.stats.profile.samples > 0).then(|| sim.stats.profile.profiles());
+        let stationarity = sim.stationarity();
+        let first = stationarity.as_ref().map_or(0, |st| st.first_block);
+        let merged = window::merged(&sim.stats.blocks, first);
+        let profiles = merged
+            .as_ref()
+            .filter(|(p, _)| p.samples > 0)
+            .map(|(p, _)| p.profiles());
         let fluid = sim.fluid.as_ref().map(|f| {
             let grid = f.column.grid();
             let n = grid.len();
-            let inv = if f.samples > 0 {
-                1.0 / f.samples as f64
+            let empty = FluidSums::new(n);
+            let sums = merged.as_ref().map_or(&empty, |(_, s)| s);
+            let inv = if sums.samples > 0 {
+                1.0 / sums.samples as f64
             } else {
                 0.0
             };
             let mut tg = vec![0.0; n];
             let mut acc = 0.0;
             for i in (0..n).rev() {
-                acc += f.force_sum[i] * inv * grid.widths()[i];
+                acc += sums.force[i] * inv * grid.widths()[i];
                 tg[i] = acc;
             }
             FluidProfiles {
                 z: grid.centres().to_vec(),
                 z_faces: grid.faces()[..n].to_vec(),
-                u: f.u_sum.iter().map(|v| v * inv).collect(),
+                u: sums.u.iter().map(|v| v * inv).collect(),
                 u_final: f.column.velocity().to_vec(),
                 l_m: f.column.mixing_length()[..n].to_vec(),
-                tau_f: f.tau_f_sum.iter().map(|v| v * inv).collect(),
+                tau_f: sums.tau_f.iter().map(|v| v * inv).collect(),
                 tau_g: tg,
-                phi: f.phi_sum.iter().map(|v| v * inv).collect(),
+                phi: sums.phi.iter().map(|v| v * inv).collect(),
             }
         });
+        // flight diagnostics over the kept samples
+        let st = &sim.stats;
+        let k0 = stationarity
+            .as_ref()
+            .map_or(0, |x| st.t.len() - x.samples_kept);
+        let kept = &st.in_flight[k0.min(st.in_flight.len())..];
+        let flight = FlightReport {
+            mean_in_flight: if kept.is_empty() {
+                f64::NAN
+            } else {
+                kept.iter().sum::<f64>() / kept.len() as f64
+            },
+            intermittency: if kept.is_empty() {
+                f64::NAN
+            } else {
+                kept.iter().filter(|&&n| n == 0.0).count() as f64 / kept.len() as f64
+            },
+            mean_hop_length: if st.flight.takeoffs > 0 {
+                st.flight.distance / st.flight.takeoffs as f64
+            } else {
+                f64::NAN
+            },
+            takeoffs: st.flight.takeoffs,
+        };
+        let n = st.q.len();
+        let transport_ceased = (n >= 20).then(|| {
+            let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+            let all = mean(&st.q);
+            let tail = mean(&st.q[n - n / 5..]);
+            all > 0.0 && tail < CEASED_FRACTION * all
+        });
+        let contact = sim.dem.contact_stats().clone();
+        let warnings = warnings(
+            sim,
+            &contact,
+            &flight,
+            stationarity.as_ref(),
+            transport_ceased,
+        );
         Self {
             scene: sim.scene.clone(),
             resolved: sim.resolved.clone(),
@@ -138,8 +218,90 @@ impl RunReport {
             last: sim.record(),
             balance: sim.momentum_balance(),
             residual: sim.momentum_residual(),
+            stationarity,
+            contact,
+            flight,
+            transport_ceased,
+            warnings,
         }
     }
+}
+
+/// Largest overlap (relative to d) the contacts are meant to keep at impacts.
+pub const OVERLAP_TARGET: f64 = 0.02;
+/// Fewer grains in flight on average than this, and a saltation run reports the decay of a
+/// few hops rather than equilibrium transport.
+pub const MIN_GRAINS_IN_FLIGHT: f64 = 10.0;
+
+/// The run's warnings: how far to trust it.
+fn warnings<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure>(
+    sim: &Simulation<D, C, T>,
+    contact: &ContactStats,
+    flight: &FlightReport,
+    st: Option<&Stationarity>,
+    ceased: Option<bool>,
+) -> Vec<String> {
+    let mut w = Vec::new();
+    let length = sim.scene.domain.length;
+    if let Some(st) = st
+        && !st.detection.stationary
+    {
+        w.push(format!(
+            "Q never became stationary in the window: {}",
+            st.detection.reason.as_deref().unwrap_or("")
+        ));
+    }
+    if ceased == Some(true) {
+        w.push(
+            "transport ceased during the window (Q in its last fifth below 5 % of its mean): a finite box lost its grains in flight; eq. (taug) does not apply"
+                .into(),
+        );
+    }
+    if flight.mean_hop_length.is_finite() && flight.mean_hop_length > length / 3.0 {
+        w.push(format!(
+            "mean hop length {:.0} d is longer than L/3 = {:.0} d: grains meet their own wake through the periodic boundary; use a longer domain",
+            flight.mean_hop_length,
+            length / 3.0
+        ));
+    }
+    if contact.top_hits > 0 {
+        w.push(format!(
+            "grains hit the top of the domain {} times: raise the domain height",
+            contact.top_hits
+        ));
+    }
+    let hop = sim.quantities().map(|q| q.hop_height).unwrap_or(0.0);
+    if hop >= 1.0
+        && flight.mean_in_flight.is_finite()
+        && flight.mean_in_flight < MIN_GRAINS_IN_FLIGHT
+    {
+        w.push(format!(
+            "only {:.1} grains in flight on average (< {MIN_GRAINS_IN_FLIGHT}): what this reports may be the decay of a few hops; use a longer domain",
+            flight.mean_in_flight
+        ));
+    }
+    if contact.run_max_overlap > OVERLAP_TARGET {
+        w.push(format!(
+            "largest overlap {:.3} d exceeds {OVERLAP_TARGET} d (p99 at impacts {}): stiffen the contacts",
+            contact.run_max_overlap,
+            contact
+                .impact_peak_quantile(0.99)
+                .map_or("n/a".into(), |p| format!("{p:.3} d"))
+        ));
+    }
+    if contact.glued_impacts > 0 {
+        w.push(format!(
+            "{} impacts reached the glued bottom layer: deepen the bed",
+            contact.glued_impacts
+        ));
+    }
+    if contact.floor_contacts > 0 {
+        w.push(format!(
+            "mobile grains touched the bottom wall ({} grain-steps): the bed was excavated to the floor; deepen it",
+            contact.floor_contacts
+        ));
+    }
+    w
 }
 
 fn io(path: &Path, e: impl std::fmt::Display) -> CouplingError {
@@ -196,16 +358,23 @@ pub fn summary(r: &RunReport, stop: &StopReason, prov: &Provenance) -> Value {
             f64::NAN
         }
     };
+    // errors over the part of the window kept (from the start of stationarity), else over all
+    let (eq, etg, em0) = r
+        .stationarity
+        .as_ref()
+        .map_or((last.q.1, last.tau_g0.1, last.m0.1), |st| {
+            (st.q.1, st.tau_g0.1, st.m0.1)
+        });
     let results = r.quantities.map(|t| {
         json!({
             "bed_surface": q(t.bed_surface, "d (height above the bottom wall)"),
-            "Q": qe(t.q, last.q.1, "rho_p d sqrt(g~ d)"),
-            "Q_plus": qe(plus.mass_flux(t.q), plus.mass_flux(last.q.1), "rho_p nu"),
-            "Q_SI": scales.map_or(Value::Null, |s| qe(t.q * s.mass_flux, last.q.1 * s.mass_flux, "kg/(m s)")),
-            "tau_g0": qe(t.tau_g0, last.tau_g0.1, "rho_p g~ d"),
+            "Q": qe(t.q, eq, "rho_p d sqrt(g~ d)"),
+            "Q_plus": qe(plus.mass_flux(t.q), plus.mass_flux(eq), "rho_p nu"),
+            "Q_SI": scales.map_or(Value::Null, |s| qe(t.q * s.mass_flux, eq * s.mass_flux, "kg/(m s)")),
+            "tau_g0": qe(t.tau_g0, etg, "rho_p g~ d"),
             "tau_g0_over_tau": q(t.tau_g0 / r.resolved.tau(), "1"),
             "p_g0": q(t.p_g0, "rho_p g~ d"),
-            "M0": qe(t.m0, last.m0.1, "rho_p d"),
+            "M0": qe(t.m0, em0, "rho_p d"),
             "M0_plus": q(t.m0 * c.d_plus(), "rho_p (g~ nu)^(2/3)/g~"),
             "vx_bar": q(t.vx_bar, "sqrt(g~ d)"),
             "vx_bar_plus": q(plus.velocity(t.vx_bar), "(g~ nu)^(1/3)"),
@@ -214,7 +383,48 @@ pub fn summary(r: &RunReport, stop: &StopReason, prov: &Provenance) -> Value {
             "z_bar": q(t.z_bar, "d"),
             "hop_height": q(t.hop_height, "d (mean v_z^2/g~)"),
             "regime": regime(t.hop_height),
+            "transport_ceased": r.transport_ceased,
         })
+    });
+    let equilibration = r.stationarity.as_ref().map_or(Value::Null, |st| {
+        let d = &st.detection;
+        let t_of = |k: usize| r.series[0].get(k).copied().unwrap_or(f64::NAN);
+        json!({
+            "method": "Chodera 2016: the start that maximises the effectively independent samples of Q; MSER (White 1997) for comparison",
+            "stationary": d.stationary,
+            "reason": d.reason,
+            "t_stationary": q(st.t_detected, "sqrt(d/g~)"),
+            "t_kept": q(st.t_kept, "sqrt(d/g~)"),
+            "averaged_kept": q((r.time - st.t_kept).max(0.0), "sqrt(d/g~)"),
+            "samples_kept": st.samples_kept,
+            "effective_samples": d.n_eff,
+            "statistical_inefficiency_samples": d.inefficiency,
+            "t_mser": q(t_of(d.mser_start), "sqrt(d/g~)"),
+            "note": "the reported averages, profiles and balance use the blocks of the window from t_kept on (the detected start rounded up to a report interval)",
+        })
+    });
+    let cs = &r.contact;
+    let quant = |p: f64| {
+        cs.impact_peak_quantile(p)
+            .map_or(Value::Null, |v| q(v, "d"))
+    };
+    let diagnostics = json!({
+        "run_max_overlap": q(cs.run_max_overlap, "d"),
+        "run_max_overlap_step": cs.run_max_step,
+        "impacts": cs.impacts,
+        "impact_peak_overlap_p50": quant(0.5),
+        "impact_peak_overlap_p99": quant(0.99),
+        "max_impact_speed": q(cs.max_impact_speed, "sqrt(g~ d)"),
+        "impact_definition": format!("a contact episode whose normal approach speed at first touch is >= {} sqrt(g~ d); its peak overlap; quantiles are upper bin edges (bins 12 % wide)", saltus_dem_core::stats::IMPACT_SPEED),
+        "glued_layer_impacts": cs.glued_impacts,
+        "floor_contact_grain_steps": cs.floor_contacts,
+        "top_hits": cs.top_hits,
+        "mean_grains_in_flight": q(r.flight.mean_in_flight, "1"),
+        "intermittency": q(r.flight.intermittency, "1 (fraction of samples with no grain in flight)"),
+        "mean_hop_length": q(r.flight.mean_hop_length, "d"),
+        "mean_hop_length_over_L": q(r.flight.mean_hop_length / r.scene.domain.length, "1"),
+        "takeoffs": r.flight.takeoffs,
+        "in_flight_definition": format!("grain centre more than {} d above the bed-surface estimate; hop length = distance flown / take-offs", crate::FLIGHT_HEIGHT),
     });
     let pred = laws::predict(&c, r.resolved.env.as_ref(), Some(r.resolved.theta));
     let ds_drag = r.resolved.drag.as_ref().and_then(|d| d_star_of_drag(d, &c));
@@ -256,10 +466,13 @@ pub fn summary(r: &RunReport, stop: &StopReason, prov: &Provenance) -> Value {
         },
         "drag": drag,
         "D_star_drag": d_star_drag,
+        "contact": serde_json::to_value(r.resolved.contact).unwrap_or(Value::Null),
+        "contact_stiffness_source": r.resolved.stiffness_source,
         "numerics": {
             "dt": q(r.dt, "sqrt(d/g~)"), "contact_time": q(r.contact_time, "sqrt(d/g~)"),
             "steps": r.steps, "mobile_grains": r.grains.0, "glued_grains": r.grains.1,
             "max_overlap_last_step": q(r.max_overlap, "d"),
+            "run_max_overlap": q(r.contact.run_max_overlap, "d"),
             "fluid_cells": r.fluid.as_ref().map_or(0, |f| f.z.len()),
         },
         "time": {
@@ -267,18 +480,26 @@ pub fn summary(r: &RunReport, stop: &StopReason, prov: &Provenance) -> Value {
             "wall": q(r.wall, "s"), "samples": r.series[0].len(),
         },
         "results": results,
-        "relative_error_of_Q": rel(last.q),
+        "relative_error_of_Q": if eq.is_finite() { json!(eq / results_q(r)) } else { Value::Null },
+        "equilibration": equilibration,
+        "diagnostics": diagnostics,
+        "warnings": r.warnings,
         "momentum_balance": r.balance.map_or(Value::Null, |(d, z)| json!({
             "max_relative_deviation": d, "at_z": q(z, "d"),
-            "definition": "max over fluid faces of |tau_f + tau_g - tau|/tau, time-averaged tau_f and exchange tau_g",
-            "residual_without_fluid_acceleration": r.residual.map_or(Value::Null, |(d, _)| json!(d)),
-            "residual_definition": "the same with the fluid's own momentum change over the window added back: measures the consistency of the exchange, not steadiness"})),
+            "definition": "the raw steady balance: max over fluid faces of |tau_f + tau_g - tau|/tau, with the time-averaged fluid stress tau_f and the exchange's grain-borne stress tau_g over the window kept; it closes only where the window is steady",
+            "solver_residual": r.residual.map_or(Value::Null, |(d, _)| json!(d)),
+            "solver_residual_definition": "the same with the fluid's own momentum change over the window added back: it adds back exactly the discrete equation's terms, so it checks the solver and the exchange bookkeeping (the fluid receives exactly minus what the grains got), not the physics"})),
         "seed_laws": seed_laws,
         "error_vs_time": records,
         "error_vs_time_units": {"time": "sqrt(d/g~)", "averaged": "sqrt(d/g~)", "wall_s": "s",
             "Q": "rho_p d sqrt(g~ d)", "Q_err": "rho_p d sqrt(g~ d)", "Q_rel_err": "1",
             "tau_g0": "rho_p g~ d", "tau_g0_err": "rho_p g~ d", "M0": "rho_p d", "M0_err": "rho_p d"},
     })
+}
+
+/// Q of the report (for relative errors; NaN without averages).
+fn results_q(r: &RunReport) -> f64 {
+    r.quantities.map_or(f64::NAN, |t| t.q.abs())
 }
 
 /// The drag law of a run as JSON: its name, parameters and the effective Stokes coefficient

@@ -732,11 +732,15 @@ impl Scene {
                 error: Box::new(e.into()),
             })?;
         }
+        let (contact, stiffness_source) =
+            auto_contact(self.contact, &control, theta, drag.as_ref())?;
         Ok(Resolved {
             control,
             theta,
             env,
             drag,
+            contact,
+            stiffness_source,
         })
     }
 }
@@ -759,6 +763,91 @@ pub struct Resolved {
     pub env: Option<Environment>,
     /// The drag law with everything filled in (Kn from the environment).
     pub drag: Option<DragModel>,
+    /// The contact model with everything filled in: a stiffness (or Young's modulus) the
+    /// scene leaves out (`None`) is chosen from the condition ([`auto_contact`]).
+    pub contact: ContactChoice,
+    /// How the contact stiffness was chosen, for the outputs.
+    pub stiffness_source: String,
+}
+
+/// Impacts should overlap at most this (relative to d) when the stiffness is chosen from the
+/// condition.
+pub const AUTO_OVERLAP: f64 = 0.02;
+
+/// The normal component of the expected impact speed that sets the 99th percentile of the
+/// impact overlaps: impacts on a rough bed meet contact normals of every inclination, so the
+/// normal approach speeds spread below the impact speed. 0.4 is measured: in the default scene
+/// (s = 2000, Ga = 10, Θ = 0.05, k = 2·10⁵ m g̃/d, expected impact speed 31 √(g̃d)) the
+/// 99th percentile of the impact peak overlaps was 0.022 d, i.e. a normal speed of
+/// 0.022 √(k/m) ≈ 9.8 √(g̃d) = 0.32 × 31; 0.4 leaves a margin. Every run reports the measured
+/// percentile and warns when the largest overlap exceeds [`AUTO_OVERLAP`].
+pub const AUTO_NORMAL_FRACTION: f64 = 0.4;
+
+/// Fills in a contact stiffness the scene leaves to the condition: the linear spring with
+/// k = (m/m₀)(f_n v/δ)² in m₀ g̃/d, the Hertz modulus with E = 2(1 − ν²)·15 m (f_n v)²/
+/// (16 √R* δ^{5/2}), for a median grain (m = m₀, R* = d/4) meeting a bed grain at the normal
+/// speed f_n v ([`AUTO_NORMAL_FRACTION`] of the expected impact speed v of
+/// `saltus_analysis::laws::kinematics::expected_impact_speed`) with peak overlap
+/// δ = [`AUTO_OVERLAP`] d. Returns the model and a note saying how it was chosen. A DEM-only
+/// scene (no flow) has no impact speed to go by: it must give the value.
+pub fn auto_contact(
+    contact: ContactChoice,
+    control: &ControlParameters,
+    theta: f64,
+    drag: Option<&DragModel>,
+) -> Result<(ContactChoice, String), SceneError> {
+    let needs = match contact {
+        ContactChoice::Linear(m) => m.stiffness.is_none(),
+        ContactChoice::HertzMindlin(m) => m.young.is_none(),
+    };
+    if !needs {
+        return Ok((contact, "given by the scene".into()));
+    }
+    let Some(drag) = drag else {
+        return Err(SceneError::Invalid {
+            field: "contact.stiffness",
+            value: f64::NAN,
+            allowed: "a scene without flow has no impact speed to choose the stiffness from: give stiffness (Linear) or young (HertzMindlin)",
+        });
+    };
+    let d_star = crate::output::d_star_of_drag(drag, control).unwrap_or(control.d_star());
+    let v = saltus_analysis::laws::kinematics::expected_impact_speed(
+        control.s, control.ga, theta, d_star,
+    );
+    if !(v.is_finite() && v > 0.0) {
+        return Err(SceneError::Invalid {
+            field: "contact.stiffness",
+            value: v,
+            allowed: "the expected impact speed of the condition is not a positive number: give the stiffness explicitly",
+        });
+    }
+    let vn = AUTO_NORMAL_FRACTION * v;
+    let m = saltus_dem_core::contact::MEDIAN_MASS;
+    Ok(match contact {
+        ContactChoice::Linear(mut p) => {
+            // δ = v_n √(m/k)  ⇒  k = m (v_n/δ)², in units of m₀ g̃/d
+            let k = (vn / AUTO_OVERLAP).powi(2);
+            p.stiffness = Some(k);
+            (
+                ContactChoice::Linear(p),
+                format!(
+                    "chosen from the condition: k = (f_n v/delta)^2 = {k:.4e} m g~/d for an expected impact speed v = {v:.3} sqrt(g~ d), f_n = {AUTO_NORMAL_FRACTION}, delta = {AUTO_OVERLAP} d"
+                ),
+            )
+        }
+        ContactChoice::HertzMindlin(mut p) => {
+            let r_star: f64 = 0.25;
+            let e_star = 15.0 * m * vn * vn / (16.0 * r_star.sqrt() * AUTO_OVERLAP.powf(2.5));
+            let e = 2.0 * (1.0 - p.poisson * p.poisson) * e_star;
+            p.young = Some(e);
+            (
+                ContactChoice::HertzMindlin(p),
+                format!(
+                    "chosen from the condition: E = {e:.4e} rho_p g~ d for an expected impact speed v = {v:.3} sqrt(g~ d), f_n = {AUTO_NORMAL_FRACTION}, delta = {AUTO_OVERLAP} d"
+                ),
+            )
+        }
+    })
 }
 
 impl Resolved {

@@ -18,6 +18,7 @@ use crate::forces::{
     ExchangeBuffers, FluidForce, SLAB_DEPTH, VelocityTable, drag_constants, project_exchange,
 };
 use crate::scene::{BedSource, Coupling, Resolved, Scene};
+use crate::window::{self, Block, FluidSums, Stationarity};
 use crate::{CouplingError, Observer, SampleView};
 
 /// The fluid part of a simulation.
@@ -39,22 +40,6 @@ pub struct FluidPart<D: DragLaw, T: TurbulenceClosure> {
     pub table: VelocityTable,
     /// DEM steps since the last fluid update.
     pub steps_since_update: u32,
-    /// Σ over the fluid updates of the averaging window of the fluid shear stress at the
-    /// faces (for the balance check). All intervals have the same length, so the plain sum
-    /// over updates is the time average: no sampling noise in the balance.
-    pub tau_f_sum: Vec<f64>,
-    /// Σ over updates of the exchange force per cell (what the grains received).
-    pub force_sum: Vec<f64>,
-    /// Σ over updates of φ per cell.
-    pub phi_sum: Vec<f64>,
-    /// Σ over updates of u per cell.
-    pub u_sum: Vec<f64>,
-    /// Σ over updates of the fluid's momentum change per unit volume and time in each cell,
-    /// [ρf(1 − φ) + β T](u_new − u_old)/T (T the update interval): what the fluid kept of
-    /// τ rather than passing on to the grains or the wall. Zero on average in steady state.
-    pub accel_sum: Vec<f64>,
-    /// Updates in the sums.
-    pub samples: u64,
 }
 
 fn add_into(sum: &mut [f64], x: &[f64]) {
@@ -105,14 +90,14 @@ impl<D: DragLaw, T: TurbulenceClosure> FluidPart<D, T> {
             .update(self.column.grid(), self.column.velocity());
     }
 
-    /// Adds the state after a fluid update over `interval` to the time averages; `u_old`
+    /// Adds the state after a fluid update over `interval` to the time sums `sums`; `u_old`
     /// is the velocity before a two-way update (its momentum change goes into
-    /// `accel_sum`), `None` without feedback.
-    fn accumulate(&mut self, u_old: Option<&[f64]>, interval: f64) {
-        add_into(&mut self.tau_f_sum, &self.column.fluid_stress());
-        add_into(&mut self.force_sum, &self.buffers.force);
-        add_into(&mut self.phi_sum, &self.buffers.phi);
-        add_into(&mut self.u_sum, self.column.velocity());
+    /// `accel`), `None` without feedback.
+    fn accumulate(&self, sums: &mut FluidSums, u_old: Option<&[f64]>, interval: f64) {
+        add_into(&mut sums.tau_f, &self.column.fluid_stress());
+        add_into(&mut sums.force, &self.buffers.force);
+        add_into(&mut sums.phi, &self.buffers.phi);
+        add_into(&mut sums.u, self.column.velocity());
         if let Some(u_old) = u_old {
             let rho_f = self.fluid.density;
             let conservative = self.column.params().form == MomentumForm::Conservative;
@@ -120,10 +105,10 @@ impl<D: DragLaw, T: TurbulenceClosure> FluidPart<D, T> {
             for (c, uo) in u_old.iter().enumerate() {
                 let eps = (1.0 - self.buffers.phi[c]).max(MIN_FLUID_FRACTION);
                 let inertia = if conservative { rho_f * eps } else { rho_f };
-                self.accel_sum[c] += (inertia / interval + self.buffers.beta[c]) * (u[c] - uo);
+                sums.accel[c] += (inertia / interval + self.buffers.beta[c]) * (u[c] - uo);
             }
         }
-        self.samples += 1;
+        sums.samples += 1;
     }
 }
 
@@ -163,8 +148,13 @@ pub struct ErrorRecord {
 /// Statistics of a run.
 #[derive(Debug, Clone)]
 pub struct Stats {
-    /// Layer sums.
-    pub profile: ProfileAccumulator,
+    /// The averaging window in blocks of one report interval (time sums of the grains'
+    /// profiles and of the fluid): see [`crate::window`].
+    pub blocks: Vec<Block>,
+    /// An empty profile accumulator with the run's bins (the template of new blocks).
+    pub empty_profile: ProfileAccumulator,
+    /// Fluid cells (0 without a fluid).
+    pub fluid_cells: usize,
     /// Sample times.
     pub t: Vec<f64>,
     /// Instantaneous Q per sample.
@@ -173,10 +163,48 @@ pub struct Stats {
     pub tau_g0: Vec<f64>,
     /// Instantaneous M0 above the current bed-surface estimate.
     pub m0: Vec<f64>,
+    /// Grains in flight per sample (centre more than [`FLIGHT_HEIGHT`] above the bed-surface
+    /// estimate).
+    pub in_flight: Vec<f64>,
+    /// Flight statistics for the mean hop length.
+    pub flight: FlightSums,
     /// Current bed-surface estimate (d).
     pub bed_surface: f64,
     /// Error-versus-run-time records.
     pub records: Vec<ErrorRecord>,
+}
+
+/// A grain counts as in flight when its centre is this far above the bed surface (d): clear
+/// of the surface grains it would otherwise roll over.
+pub const FLIGHT_HEIGHT: f64 = 1.0;
+
+/// Sums behind the mean hop length: the distance flown by grains in flight (Σ v_x Δt over the
+/// samples) and the number of take-offs (a grain in flight at a sample that was not at the
+/// previous one). Mean hop length = distance / take-offs.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FlightSums {
+    /// Σ over samples and grains in flight of v_x × sample interval (d).
+    pub distance: f64,
+    /// Take-offs counted.
+    pub takeoffs: u64,
+    /// Per grain id: in flight at the last sample.
+    pub flying: Vec<bool>,
+}
+
+impl Stats {
+    /// Starts a new block of the averaging window at time `t`.
+    pub fn start_block(&mut self, t: f64) {
+        self.blocks.push(Block {
+            t_start: t,
+            profile: self.empty_profile.clone(),
+            fluid: FluidSums::new(self.fluid_cells),
+        });
+    }
+
+    /// All blocks merged (the whole window so far).
+    pub fn merged_all(&self) -> Option<(ProfileAccumulator, FluidSums)> {
+        window::merged(&self.blocks, 0)
+    }
 }
 
 /// Schedule of a run.
@@ -418,12 +446,6 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
                     buffers: ExchangeBuffers::new(n),
                     table: VelocityTable::default(),
                     steps_since_update: 0,
-                    tau_f_sum: vec![0.0; n],
-                    force_sum: vec![0.0; n],
-                    phi_sum: vec![0.0; n],
-                    u_sum: vec![0.0; n],
-                    accel_sum: vec![0.0; n],
-                    samples: 0,
                 })
             }
         };
@@ -450,20 +472,27 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
             snapshots: 0,
             wall_before: 0.0,
         };
-        let stats = Stats {
-            profile: ProfileAccumulator::new(
+        let mut stats = Stats {
+            blocks: Vec::new(),
+            empty_profile: ProfileAccumulator::new(
                 0.0,
                 scene.domain.height,
                 o.profile_bin,
                 scene.domain.length * SLAB_DEPTH,
             ),
+            fluid_cells: fluid.as_ref().map_or(0, |f| f.column.grid().len()),
             t: Vec::new(),
             q: Vec::new(),
             tau_g0: Vec::new(),
             m0: Vec::new(),
+            in_flight: Vec::new(),
+            flight: FlightSums::default(),
             bed_surface: 0.0,
             records: Vec::new(),
         };
+        if clock.phase == Phase::Averaging {
+            stats.start_block(t0);
+        }
         Ok(Self {
             scene,
             resolved,
@@ -599,8 +628,8 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
                         } else {
                             None
                         };
-                        if averaging {
-                            f.accumulate(u_old.as_deref(), interval);
+                        if averaging && let Some(b) = self.stats.blocks.last_mut() {
+                            f.accumulate(&mut b.fluid, u_old.as_deref(), interval);
                         }
                     }
                 }
@@ -628,10 +657,19 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
                 acc: [drag.x, drag.y - 1.0],
             }
         });
-        self.stats.profile.add_sample(samples);
+        if let Some(b) = self.stats.blocks.last_mut() {
+            b.profile.add_sample(samples);
+        }
         // instantaneous scalars about the current bed-surface estimate
         let zs = self.stats.bed_surface;
         let (mut tg, mut m0) = (0.0, 0.0);
+        let mut flying = 0usize;
+        let fl = &mut self.stats.flight;
+        if fl.flying.is_empty() {
+            let ids = g.id.iter().copied().max().map_or(0, |m| m as usize + 1);
+            fl.flying = vec![false; ids];
+        }
+        let every = self.scene.time.sample_every;
         for i in 0..g.len() {
             if g.is_glued(i) || g.pos[i].y < zs {
                 continue;
@@ -641,10 +679,23 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
                 tg += g.mass[i] * g.external_dv_last[i].x / dt;
             }
         }
+        for i in 0..g.len() {
+            let up = !g.is_glued(i) && g.pos[i].y > zs + FLIGHT_HEIGHT;
+            let id = g.id[i] as usize;
+            if up {
+                flying += 1;
+                fl.distance += g.vel[i].x * every;
+                if !fl.flying[id] {
+                    fl.takeoffs += 1;
+                }
+            }
+            fl.flying[id] = up;
+        }
         self.stats.t.push(self.dem.time());
         self.stats.q.push(self.q_now());
         self.stats.tau_g0.push(tg / area);
         self.stats.m0.push(m0 / area);
+        self.stats.in_flight.push(flying as f64);
         let view = SampleView {
             time: self.dem.time(),
             grains: self.dem.grains(),
@@ -657,9 +708,24 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
 
     /// Refreshes the bed-surface estimate from the accumulated profiles.
     fn update_bed_surface(&mut self) {
-        if self.stats.profile.samples >= 4 {
-            self.stats.bed_surface = self.stats.profile.profiles().bed_surface();
+        if let Some((p, _)) = self.stats.merged_all()
+            && p.samples >= 4
+        {
+            self.stats.bed_surface = p.profiles().bed_surface();
         }
+    }
+
+    /// The start of stationarity of Q detected over the averaging window so far, mapped onto
+    /// the blocks, with the estimates over the part kept (`None` before 16 samples).
+    pub fn stationarity(&self) -> Option<Stationarity> {
+        let s = &self.stats;
+        Stationarity::detect(&s.blocks, &s.t, &s.q, &s.tau_g0, &s.m0)
+    }
+
+    /// The first block of the averaging window that the reported averages use: the one at the
+    /// detected start of stationarity, or the first when there is none yet.
+    fn first_kept_block(&self) -> usize {
+        self.stationarity().map_or(0, |st| st.first_block)
     }
 
     /// Instantaneous transport rate Σ m v_x / (L W) of the mobile grains (ρp d √(g̃d)).
@@ -767,6 +833,7 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
             if self.clock.phase == Phase::SpinUp && t >= self.clock.t_average - 0.5 * dt {
                 self.clock.phase = Phase::Averaging;
                 self.stats.bed_surface = self.bed_top();
+                self.stats.start_block(t);
             }
             if self.clock.phase == Phase::Averaging && t >= self.clock.next_sample - 0.5 * dt {
                 self.sample();
@@ -777,11 +844,22 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
                 self.clock.snapshots += 1;
                 self.clock.next_snapshot += snap_every.unwrap_or(f64::INFINITY);
             }
-            if t >= self.clock.next_report - 0.5 * dt {
+            let reported = t >= self.clock.next_report - 0.5 * dt;
+            if reported {
                 self.update_bed_surface();
                 let rec = self.record();
                 if self.clock.phase == Phase::Averaging {
                     self.stats.records.push(rec);
+                    // the next report interval is the next block of the window
+                    if self
+                        .stats
+                        .blocks
+                        .last()
+                        .is_some_and(|b| b.profile.samples > 0)
+                        && t < self.clock.t_end - 0.5 * dt
+                    {
+                        self.stats.start_block(t);
+                    }
                 }
                 ctl.report(&rec, self.clock.phase, self.clock.t_end);
                 self.clock.next_report += report_every;
@@ -803,12 +881,18 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
                 self.clock.phase = Phase::Done;
                 return Ok(StopReason::Duration);
             }
-            if let (Some(tgt), true) = (target, self.stats.q.len() >= 50) {
-                let q = batch_means_converged(&self.stats.q);
-                if q.is_some_and(|(m, e)| e.is_finite() && m != 0.0 && (e / m).abs() < tgt) {
-                    self.clock.phase = Phase::Done;
-                    return Ok(StopReason::TargetError);
-                }
+            // the target error counts only once Q is stationary, over the part kept (checked at
+            // the reports, where the window gains a block)
+            if let (Some(tgt), true) = (target, reported && self.stats.q.len() >= 50)
+                && let Some(st) = self.stationarity()
+                && st.detection.stationary
+                && st.samples_kept >= 50
+                && st.q.1.is_finite()
+                && st.q.0 != 0.0
+                && (st.q.1 / st.q.0).abs() < tgt
+            {
+                self.clock.phase = Phase::Done;
+                return Ok(StopReason::TargetError);
             }
             // the wall-clock limit applies per invocation (a resumed run gets it afresh)
             if max_wall.is_some_and(|w| self.wall_start.elapsed().as_secs_f64() >= w) {
@@ -821,11 +905,14 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
     }
 
     /// The transport quantities from the averaged profiles (internal units).
+    ///
+    /// Averaged over the blocks from the detected start of stationarity on.
     pub fn quantities(&self) -> Option<TransportQuantities> {
-        if self.stats.profile.samples == 0 {
+        let (acc, _) = window::merged(&self.stats.blocks, self.first_kept_block())?;
+        if acc.samples == 0 {
             return None;
         }
-        let p = self.stats.profile.profiles();
+        let p = acc.profiles();
         Some(p.quantities(p.bed_surface()))
     }
 
@@ -849,21 +936,22 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
 
     fn balance_with(&self, inertia: bool) -> Option<(f64, f64)> {
         let f = self.fluid.as_ref()?;
-        if f.samples == 0 || f.coupling != Coupling::TwoWay {
+        let (_, sums) = window::merged(&self.stats.blocks, self.first_kept_block())?;
+        if sums.samples == 0 || f.coupling != Coupling::TwoWay {
             return None;
         }
         let n = f.column.grid().len();
         let w = f.column.grid().widths();
         let tau = self.resolved.tau();
-        let inv = 1.0 / f.samples as f64;
+        let inv = 1.0 / sums.samples as f64;
         let mut tg = 0.0;
         let mut worst: (f64, f64) = (0.0, 0.0);
         for i in (0..n).rev() {
-            tg += f.force_sum[i] * inv * w[i];
+            tg += sums.force[i] * inv * w[i];
             if inertia {
-                tg += f.accel_sum[i] * inv * w[i];
+                tg += sums.accel[i] * inv * w[i];
             }
-            let dev = ((f.tau_f_sum[i] * inv + tg) - tau).abs() / tau;
+            let dev = ((sums.tau_f[i] * inv + tg) - tau).abs() / tau;
             if dev > worst.0 {
                 worst = (dev, f.column.grid().faces()[i]);
             }

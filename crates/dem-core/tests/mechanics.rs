@@ -66,7 +66,7 @@ fn oblique_impact_on_wall() {
         spring,
     ] {
         let model = LinearSpringDashpot {
-            stiffness: 1e6,
+            stiffness: Some(1e6),
             restitution: e,
             friction: mu,
             tangential: tang,
@@ -94,7 +94,7 @@ fn oblique_impact_on_wall() {
     }
     for tang in [Tangential::ViscousCoulomb { damping_ratio: 1.0 }, spring] {
         let model = LinearSpringDashpot {
-            stiffness: 1e5,
+            stiffness: Some(1e5),
             restitution: e,
             friction: mu,
             tangential: tang,
@@ -126,7 +126,7 @@ fn oblique_impact_on_wall() {
 #[test]
 fn energy_conservation_without_dissipation() {
     let model = LinearSpringDashpot {
-        stiffness: 1e4,
+        stiffness: Some(1e4),
         restitution: 1.0,
         friction: 0.0,
         tangential: Tangential::Spring {
@@ -185,7 +185,7 @@ fn on_incline(theta_deg: f64, rotating: bool) -> (f64, f64) {
     let mu = 0.5;
     let th = theta_deg.to_radians();
     let model = LinearSpringDashpot {
-        stiffness: 1e5,
+        stiffness: Some(1e5),
         restitution: 0.5,
         friction: mu,
         tangential: Tangential::Spring {

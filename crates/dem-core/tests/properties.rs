@@ -11,7 +11,7 @@ use saltus_dem_core::{
 
 fn linear(e: f64, mu: f64, spring: bool) -> saltus_dem_core::contact::Linear {
     LinearSpringDashpot {
-        stiffness: 1e4,
+        stiffness: Some(1e4),
         restitution: e,
         friction: mu,
         tangential: if spring {
@@ -29,7 +29,7 @@ fn linear(e: f64, mu: f64, spring: bool) -> saltus_dem_core::contact::Linear {
 
 fn hertz(e: f64, mu: f64) -> saltus_dem_core::contact::Hertz {
     HertzMindlin {
-        young: 1e5,
+        young: Some(1e5),
         restitution: e,
         friction: mu,
         ..Default::default()

@@ -130,7 +130,7 @@ fn linear_restitution_is_exact() {
             let model = LinearSpringDashpot {
                 restitution: e,
                 tangential: tang,
-                stiffness: 1e5,
+                stiffness: Some(1e5),
                 ..Default::default()
             }
             .model()
@@ -145,7 +145,7 @@ fn hertz_restitution_is_exact() {
     for (e, n) in [(0.9, 50.0), (0.5, 200.0)] {
         let model = HertzMindlin {
             restitution: e,
-            young: 1e6,
+            young: Some(1e6),
             reference_speed: 10.0,
             ..Default::default()
         }

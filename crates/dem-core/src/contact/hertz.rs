@@ -17,9 +17,12 @@ use crate::DemError;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct HertzMindlin {
-    /// Young's modulus E in units of ρp g̃ d. Default 10⁷ (an overlap of ~1 % d at impact
-    /// speed 10 √(g̃d)); real minerals are ~10¹⁰ and need a far smaller time step.
-    pub young: f64,
+    /// Young's modulus E in units of ρp g̃ d. `None` (the default in scene files): chosen by
+    /// the coupled scene from the condition's expected impact speed. The programmatic default
+    /// is 10⁷ (an overlap of ~1 % d at impact speed 10 √(g̃d)); real minerals are ~10¹⁰ and
+    /// need a far smaller time step.
+    #[serde(default)]
+    pub young: Option<f64>,
     /// Poisson ratio ν ∈ [0, 0.5). Default 0.3.
     pub poisson: f64,
     /// Normal coefficient of restitution e ∈ (0, 1]. Default 0.9.
@@ -34,7 +37,7 @@ pub struct HertzMindlin {
 impl Default for HertzMindlin {
     fn default() -> Self {
         Self {
-            young: 1e7,
+            young: Some(1e7),
             poisson: 0.3,
             restitution: 0.9,
             friction: 0.5,
@@ -46,13 +49,15 @@ impl Default for HertzMindlin {
 impl HertzMindlin {
     /// Validates the parameters.
     pub fn validate(&self) -> Result<(), DemError> {
-        check_range(
-            "young",
-            self.young,
-            1e-300,
-            f64::MAX,
-            "must be a finite number > 0 (units rho_p g~ d)",
-        )?;
+        if let Some(e) = self.young {
+            check_range(
+                "young",
+                e,
+                1e-300,
+                f64::MAX,
+                "must be a finite number > 0 (units rho_p g~ d), or None to choose it from the condition",
+            )?;
+        }
         check_range(
             "poisson",
             self.poisson,
@@ -86,13 +91,20 @@ impl HertzMindlin {
     /// The model with derived constants.
     pub fn model(&self) -> Result<Hertz, DemError> {
         self.validate()?;
+        let Some(young) = self.young else {
+            return Err(DemError::Invalid {
+                field: "young",
+                value: f64::NAN,
+                allowed: "not given (None): a coupled scene chooses it from the condition's expected impact speed; a bare DEM needs a value (units rho_p g~ d)",
+            });
+        };
         let nu = self.poisson;
         let alpha = hertz_damping_coefficient(self.restitution);
         let (_, duration) = hertz_collision(alpha);
         Ok(Hertz {
             params: *self,
-            e_star: self.young / (2.0 * (1.0 - nu * nu)),
-            g_star: self.young / (4.0 * (2.0 - nu) * (1.0 + nu)),
+            e_star: young / (2.0 * (1.0 - nu * nu)),
+            g_star: young / (4.0 * (2.0 - nu) * (1.0 + nu)),
             alpha,
             duration,
         })

@@ -58,9 +58,12 @@ impl Default for Tangential {
 #[serde(deny_unknown_fields, default)]
 pub struct LinearSpringDashpot {
     /// Normal stiffness k_n in units of m g̃/d, m = (π/6) ρp d³ the mass of a median grain.
-    /// Default 5000 (Durán et al. 2012, physics.md §1.4); raise it for fast impacts
-    /// (Mars, Pluto) so that the largest overlap stays ≲ 1–2 % d.
-    pub stiffness: f64,
+    /// `None` (the default in scene files): chosen by the coupled scene from the condition's
+    /// expected impact speed (`saltus_coupling::scene::auto_contact`). The programmatic
+    /// default is 5000 (Durán et al. 2012, physics.md §1.4); fast impacts (Mars, Pluto) need
+    /// far more to keep overlaps ≲ 2 % d.
+    #[serde(default)]
+    pub stiffness: Option<f64>,
     /// Normal coefficient of restitution e ∈ (0, 1]. Default 0.9 (the seed).
     pub restitution: f64,
     /// Contact friction coefficient μc ≥ 0. Default 0.5 (the seed).
@@ -72,7 +75,7 @@ pub struct LinearSpringDashpot {
 impl Default for LinearSpringDashpot {
     fn default() -> Self {
         Self {
-            stiffness: 5000.0,
+            stiffness: Some(5000.0),
             restitution: 0.9,
             friction: 0.5,
             tangential: Tangential::default(),
@@ -83,13 +86,15 @@ impl Default for LinearSpringDashpot {
 impl LinearSpringDashpot {
     /// Validates the parameters.
     pub fn validate(&self) -> Result<(), DemError> {
-        check_range(
-            "stiffness",
-            self.stiffness,
-            1e-300,
-            f64::MAX,
-            "must be a finite number > 0 (units m g~/d)",
-        )?;
+        if let Some(k) = self.stiffness {
+            check_range(
+                "stiffness",
+                k,
+                1e-300,
+                f64::MAX,
+                "must be a finite number > 0 (units m g~/d), or None to choose it from the condition",
+            )?;
+        }
         check_range(
             "restitution",
             self.restitution,
@@ -137,7 +142,14 @@ impl LinearSpringDashpot {
     /// The model with its derived constants (damping ratio from e by exact inversion).
     pub fn model(&self) -> Result<Linear, DemError> {
         self.validate()?;
-        let k = self.stiffness * MEDIAN_MASS;
+        let Some(stiffness) = self.stiffness else {
+            return Err(DemError::Invalid {
+                field: "stiffness",
+                value: f64::NAN,
+                allowed: "not given (None): a coupled scene chooses it from the condition's expected impact speed; a bare DEM needs a value (units m g~/d)",
+            });
+        };
+        let k = stiffness * MEDIAN_MASS;
         let zeta = linear_damping_ratio(self.restitution);
         let (spring, kt, ct_ratio) = match self.tangential {
             Tangential::ViscousCoulomb { damping_ratio } => (false, 0.0, damping_ratio),
