@@ -130,6 +130,9 @@ fn grain_held_by_contacts_receives_f_dt() {
             };
             // at dt/τ_p = 10 the grain is overdamped by the drag (relaxation ~2500 steps)
             dem.run(200_000, &ext).unwrap();
+            // the drag impulse of one more step
+            let _ = dem.take_external_accumulator();
+            dem.run(1, &ext).unwrap();
             let i = dem.grains().id.iter().position(|&id| id == 2).unwrap();
             let v = dem.grains().vel[i];
             // at rest relative to the flow to 1e-5 (the drag then differs from F(u) by ~1e-5)
@@ -137,7 +140,7 @@ fn grain_held_by_contacts_receives_f_dt() {
                 v.length() < 1e-5 * w,
                 "{name}, x = {x}: still moving {v} (u = {w})"
             );
-            let dv = dem.grains().external_dv_last[i];
+            let dv = dem.take_external_accumulator()[i];
             // F dt at the actual relative velocity (u − v ≈ u: the grain is at rest)
             let expect = a_drag * dt;
             let err = (dv.x - expect).abs() / expect;

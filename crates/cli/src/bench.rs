@@ -24,6 +24,37 @@ enum BenchWhat {
     /// A DEM-only scene (no flow) through the coupling layer next to the bare dem-core loop,
     /// on the same bed: the cost of the scene machinery when a scene needs no fluid.
     Scene(SceneBenchArgs),
+    /// The cost of the flow: a coupled scene stepped with its fluid and, from the same
+    /// spun-up state, as a DEM with gravity only (same grains, contacts and time step).
+    Coupled(CoupledBenchArgs),
+}
+
+/// Arguments of `saltus bench coupled`.
+#[derive(Debug, Args)]
+pub struct CoupledBenchArgs {
+    /// Scene file (default: the embedded default scene).
+    scene: Option<PathBuf>,
+    /// Override the domain length L (d), e.g. 1000 for a paper-scale box.
+    #[arg(long)]
+    length: Option<f64>,
+    /// Override the bed layers.
+    #[arg(long)]
+    bed_layers: Option<f64>,
+    /// Override the Shields number Θ (dimensionless scenes only).
+    #[arg(long)]
+    theta: Option<f64>,
+    /// Spin-up before timing (√(d/g̃)), to time a transporting state.
+    #[arg(long, default_value_t = 20.0)]
+    warmup: f64,
+    /// Steps per timed run.
+    #[arg(long, default_value_t = 20_000)]
+    steps: u64,
+    /// Interleaved rounds; medians are compared.
+    #[arg(long, default_value_t = 3)]
+    repeat: usize,
+    /// Threads (default: the run's default for its size).
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
 /// Arguments of `saltus bench scene`.
@@ -63,6 +94,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     match &args.what {
         BenchWhat::Dem(a) => dem(a),
         BenchWhat::Scene(a) => scene(a),
+        BenchWhat::Coupled(a) => coupled(a),
     }
 }
 
@@ -286,5 +318,78 @@ fn scene(a: &SceneBenchArgs) -> Result<()> {
             via / bare
         );
     }
+    Ok(())
+}
+
+/// `saltus bench coupled`: the cost ratio of a coupled step to a DEM-only step (target
+/// ≤ 1.25).
+fn coupled(a: &CoupledBenchArgs) -> Result<()> {
+    use saltus_coupling::{EnvironmentSpec, Scene};
+    let mut scene = match &a.scene {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            Scene::parse(&text).with_context(|| format!("in {}", p.display()))?
+        }
+        None => Scene::default_scene(),
+    };
+    if let Some(l) = a.length {
+        scene.domain.length = l;
+    }
+    if let Some(b) = a.bed_layers {
+        scene.domain.bed_layers = b;
+    }
+    if let Some(t) = a.theta {
+        match &mut scene.environment {
+            EnvironmentSpec::Dimensionless { theta, .. } => *theta = t,
+            _ => bail!("--theta needs a Dimensionless scene"),
+        }
+    }
+    scene.time.max_wall_seconds = None;
+    scene.validate()?;
+    let base = a
+        .scene
+        .as_ref()
+        .and_then(|p| p.parent().map(std::path::Path::to_path_buf))
+        .unwrap_or_else(|| PathBuf::from("."));
+    eprintln!(
+        "# preparing {} (L = {} d, {} layers) and spinning up {} sqrt(d/g~) ...",
+        scene.name, scene.domain.length, scene.domain.bed_layers, a.warmup
+    );
+    let t = saltus_coupling::bench::coupled_cost(
+        &scene,
+        &base,
+        a.threads,
+        a.warmup,
+        a.steps,
+        a.repeat.max(1),
+    )?;
+    for (k, (c, d)) in t.coupled.iter().zip(&t.dem_only).enumerate() {
+        eprintln!(
+            "# round {}: coupled {:.3} s, DEM only {:.3} s ({:.2})",
+            k + 1,
+            c,
+            d,
+            c / d
+        );
+    }
+    let (mc, md) = (median(t.coupled.clone()), median(t.dem_only.clone()));
+    let ns = |secs: f64| secs * 1e9 / (t.grains as f64 * t.steps as f64);
+    crate::outln!(
+        "# medians over {} interleaved round(s) of {} steps, {} grains ({} in flight), dt = {:.3e} sqrt(d/g~)",
+        t.coupled.len(),
+        t.steps,
+        t.grains,
+        t.in_flight,
+        t.dt
+    );
+    crate::outln!(
+        "coupled ns_per_grain_step={:.2} dem_only ns_per_grain_step={:.2} list_builds_per_1000_steps coupled={:.2} dem_only={:.2}",
+        ns(mc),
+        ns(md),
+        1000.0 * t.builds_per_step.0,
+        1000.0 * t.builds_per_step.1
+    );
+    crate::outln!("ratio coupled/dem_only = {:.3} (target <= 1.25)", mc / md);
     Ok(())
 }

@@ -75,7 +75,7 @@ pub fn write<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure>(
             w.f64s(col);
         }
     }
-    for col in [&s.t, &s.q, &s.tau_g0, &s.m0, &s.in_flight] {
+    for col in [&s.t, &s.q, &s.tau_g0, &s.m0, &s.in_flight, &s.mean_speed] {
         w.f64s(col);
     }
     w.f64(s.flight.distance);
@@ -191,7 +191,7 @@ pub fn read(bytes: &[u8], scene: &Scene) -> Result<Checkpoint, CouplingError> {
             fluid,
         });
     }
-    let series = (0..5).map(|_| r.f64s()).collect::<Result<Vec<_>, _>>()?;
+    let series = (0..6).map(|_| r.f64s()).collect::<Result<Vec<_>, _>>()?;
     let flight = (
         r.f64()?,
         r.u64()?,

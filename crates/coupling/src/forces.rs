@@ -26,6 +26,11 @@ pub struct VelocityTable {
     inv_bucket: f64,
     top: f64,
     u_top: f64,
+    /// 1/dz of the uniform cells.
+    inv_dz: f64,
+    /// Below this height the interval is found directly: index ⌊z/dz + ½⌋ (the centres of
+    /// the uniform cells are at (k + ½)dz), no search and no data-dependent branch.
+    fast_top: f64,
 }
 
 /// At most this many buckets (the bucket width is the smallest cell unless the column is
@@ -57,6 +62,10 @@ impl VelocityTable {
         }
         self.top = c[n - 1];
         self.u_top = u[n - 1];
+        let (dz, nu) = grid.uniform();
+        self.inv_dz = 1.0 / dz;
+        // the last uniform centre (at most the top centre)
+        self.fast_top = if nu > 0 { c[nu.min(n) - 1] } else { 0.0 };
         if self.bucket.is_empty() || self.inv_bucket == 0.0 {
             let min_w = grid.widths().iter().copied().fold(f64::INFINITY, f64::min);
             let nb = ((self.top / min_w).ceil() as usize + 1).clamp(1, MAX_BUCKETS);
@@ -73,9 +82,18 @@ impl VelocityTable {
     /// The velocity at height `z`.
     #[inline(always)]
     pub fn at(&self, z: f64) -> f64 {
-        if !(z > 0.0) {
-            return 0.0;
+        if z < self.fast_top {
+            // uniform cells: the interval directly (z ≤ 0 maps to interval 0 at z = 0, u = 0)
+            let zc = if z > 0.0 { z } else { 0.0 };
+            let k = (zc * self.inv_dz + 0.5) as usize;
+            return self.u[k] + self.slope[k] * (zc - self.z[k]);
         }
+        self.at_above(z)
+    }
+
+    /// The velocity above the uniform cells (a bucket index and a short search).
+    #[inline(never)]
+    fn at_above(&self, z: f64) -> f64 {
         if z >= self.top {
             return self.u_top;
         }
@@ -132,6 +150,21 @@ impl<D: DragLaw> ExternalForce for FluidForce<'_, D> {
     }
 }
 
+/// The drag acceleration of a grain at this instant: A(u(z) − v) with the fluid velocity of
+/// `table` at the grain's centre (for statistics: the seed's a, the acceleration by non-contact
+/// forces, is gravity with buoyancy plus this).
+#[inline]
+pub fn drag_acceleration<D: DragLaw>(
+    law: &D,
+    table: &VelocityTable,
+    ext: &[f64; 4],
+    pos: DVec2,
+    vel: DVec2,
+) -> DVec2 {
+    let y = DVec2::new(table.at(pos.y) - vel.x, -vel.y);
+    y * law.rates(y.length(), &GrainConstants(*ext)).phi
+}
+
 /// The per-grain drag constants of `law` for a grain of radius `r` (density 1) in `fluid`, as
 /// stored in [`saltus_dem_core::Grains::ext`].
 pub fn drag_constants<D: DragLaw>(law: &D, fluid: Fluid, r: f64) -> [f64; 4] {
@@ -143,6 +176,15 @@ pub fn drag_constants<D: DragLaw>(law: &D, fluid: Fluid, r: f64) -> [f64; 4] {
         },
     )
     .0
+}
+
+/// Volume of the part of a sphere of radius `r` below height `x` relative to its centre,
+/// up to a constant: π(R²x − x³/3) with x clipped to [−R, R] ([`slice_volume`] is a difference
+/// of two of these).
+#[inline(always)]
+fn cap_volume(r: f64, x: f64) -> f64 {
+    let x = x.clamp(-r, r);
+    std::f64::consts::PI * (r * r * x - x * x * x / 3.0)
 }
 
 /// Volume of the part of a sphere of radius `r` centred at `zc` between heights `a` < `b`:
@@ -209,6 +251,8 @@ pub fn project_exchange<D: DragLaw>(
     let widths = grid.widths();
     let area = length * SLAB_DEPTH;
     let ng = grains.len();
+    // 1/(cell volume) per cell, once per update
+    let inv_vol: Vec<f64> = widths.iter().map(|w| 1.0 / (area * w)).collect();
     let partial: Vec<[Vec<f64>; 3]> = (0..ng.div_ceil(PROJECT_CHUNK))
         .into_par_iter()
         .map(|chunk| {
@@ -220,6 +264,7 @@ pub fn project_exchange<D: DragLaw>(
                 let z = grains.pos[i].y;
                 let m = grains.mass[i];
                 let vp = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+                let inv_vp = 1.0 / vp;
                 let d = 2.0 * r;
                 let uf = grid.interpolate(u, z);
                 let (fx, b) = if grains.inv_mass[i] > 0.0 {
@@ -242,14 +287,18 @@ pub fn project_exchange<D: DragLaw>(
                 };
                 let lo = grid.cell_of(z - r);
                 let hi = grid.cell_of(z + r).min(n - 1);
+                // the slice volumes as differences of the cap volume F(face) below each face
+                // (each face evaluated once)
+                let mut below = cap_volume(r, faces[lo] - z);
                 for c in lo..=hi {
-                    let v = slice_volume(r, z, faces[c], faces[c + 1]);
+                    let up = cap_volume(r, faces[c + 1] - z);
+                    let v = up - below;
+                    below = up;
                     if v <= 0.0 {
                         continue;
                     }
-                    let inv_vol = 1.0 / (area * widths[c]);
-                    phi[c] += v * inv_vol;
-                    let w = v / vp * inv_vol;
+                    phi[c] += v * inv_vol[c];
+                    let w = v * inv_vp * inv_vol[c];
                     force[c] += fx * w;
                     beta[c] += b * w;
                 }

@@ -18,6 +18,7 @@
 //! Internal units: d = g̃ = ρp = 1; ρf = 1/s, ν = √s/Ga, τ = Θ.
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod checkpoint;
 mod dispatch_impl;
 pub mod forces;

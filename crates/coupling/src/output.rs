@@ -92,6 +92,10 @@ pub struct RunReport {
     pub transport_ceased: Option<bool>,
     /// Warnings about how far to trust the run.
     pub warnings: Vec<String>,
+    /// Mean speed of the mobile grains at the last sample (√(g̃d)).
+    pub mean_speed_final: f64,
+    /// Its mean over the samples kept.
+    pub mean_speed_kept: f64,
 }
 
 /// Flight diagnostics (grains in flight: centre more than [`crate::FLIGHT_HEIGHT`] above the
@@ -223,6 +227,15 @@ impl RunReport {
             flight,
             transport_ceased,
             warnings,
+            mean_speed_final: sim.stats.mean_speed.last().copied().unwrap_or(f64::NAN),
+            mean_speed_kept: {
+                let v = &sim.stats.mean_speed[k0.min(sim.stats.mean_speed.len())..];
+                if v.is_empty() {
+                    f64::NAN
+                } else {
+                    v.iter().sum::<f64>() / v.len() as f64
+                }
+            },
         }
     }
 }
@@ -424,6 +437,8 @@ pub fn summary(r: &RunReport, stop: &StopReason, prov: &Provenance) -> Value {
         "mean_hop_length": q(r.flight.mean_hop_length, "d"),
         "mean_hop_length_over_L": q(r.flight.mean_hop_length / r.scene.domain.length, "1"),
         "takeoffs": r.flight.takeoffs,
+        "mean_grain_speed_final": q(r.mean_speed_final, "sqrt(g~ d) (mean |v| of the mobile grains at the last sample)"),
+        "mean_grain_speed_kept": q(r.mean_speed_kept, "sqrt(g~ d) (its mean over the samples kept)"),
         "in_flight_definition": format!("grain centre more than {} d above the bed-surface estimate; hop length = distance flown / take-offs", crate::FLIGHT_HEIGHT),
     });
     let pred = laws::predict(&c, r.resolved.env.as_ref(), Some(r.resolved.theta));

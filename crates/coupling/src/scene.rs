@@ -783,6 +783,11 @@ pub const AUTO_OVERLAP: f64 = 0.02;
 /// percentile and warns when the largest overlap exceeds [`AUTO_OVERLAP`].
 pub const AUTO_NORMAL_FRACTION: f64 = 0.4;
 
+/// The chosen stiffness is never below Durán et al.'s 5000 m g̃/d (physics notes §1.4): slow
+/// conditions (bedload) must still hold the bed's own weight with small overlaps (a 10-layer
+/// bed presses ~10 m g̃ on its lowest contacts: 0.2 % d at 5000).
+pub const AUTO_MIN_STIFFNESS: f64 = 5000.0;
+
 /// Fills in a contact stiffness the scene leaves to the condition: the linear spring with
 /// k = (m/m₀)(f_n v/δ)² in m₀ g̃/d, the Hertz modulus with E = 2(1 − ν²)·15 m (f_n v)²/
 /// (16 √R* δ^{5/2}), for a median grain (m = m₀, R* = d/4) meeting a bed grain at the normal
@@ -826,19 +831,21 @@ pub fn auto_contact(
     Ok(match contact {
         ContactChoice::Linear(mut p) => {
             // δ = v_n √(m/k)  ⇒  k = m (v_n/δ)², in units of m₀ g̃/d
-            let k = (vn / AUTO_OVERLAP).powi(2);
+            let k = (vn / AUTO_OVERLAP).powi(2).max(AUTO_MIN_STIFFNESS);
             p.stiffness = Some(k);
             (
                 ContactChoice::Linear(p),
                 format!(
-                    "chosen from the condition: k = (f_n v/delta)^2 = {k:.4e} m g~/d for an expected impact speed v = {v:.3} sqrt(g~ d), f_n = {AUTO_NORMAL_FRACTION}, delta = {AUTO_OVERLAP} d"
+                    "chosen from the condition: k = max((f_n v/delta)^2, {AUTO_MIN_STIFFNESS}) = {k:.4e} m g~/d for an expected impact speed v = {v:.3} sqrt(g~ d), f_n = {AUTO_NORMAL_FRACTION}, delta = {AUTO_OVERLAP} d"
                 ),
             )
         }
         ContactChoice::HertzMindlin(mut p) => {
             let r_star: f64 = 0.25;
             let e_star = 15.0 * m * vn * vn / (16.0 * r_star.sqrt() * AUTO_OVERLAP.powf(2.5));
-            let e = 2.0 * (1.0 - p.poisson * p.poisson) * e_star;
+            // never softer than a floor matching the linear one under a bed's weight
+            let e =
+                (2.0 * (1.0 - p.poisson * p.poisson) * e_star).max(AUTO_MIN_STIFFNESS * m * 10.0);
             p.young = Some(e);
             (
                 ContactChoice::HertzMindlin(p),

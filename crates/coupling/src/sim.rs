@@ -166,6 +166,8 @@ pub struct Stats {
     /// Grains in flight per sample (centre more than [`FLIGHT_HEIGHT`] above the bed-surface
     /// estimate).
     pub in_flight: Vec<f64>,
+    /// Mean speed |v| of the mobile grains per sample (√(g̃d)): whether a bed is at rest.
+    pub mean_speed: Vec<f64>,
     /// Flight statistics for the mean hop length.
     pub flight: FlightSums,
     /// Current bed-surface estimate (d).
@@ -486,6 +488,7 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
             tau_g0: Vec::new(),
             m0: Vec::new(),
             in_flight: Vec::new(),
+            mean_speed: Vec::new(),
             flight: FlightSums::default(),
             bed_surface: 0.0,
             records: Vec::new(),
@@ -640,23 +643,28 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
 
     /// Takes one statistics sample of the current (complete) state.
     fn sample(&mut self) {
-        let dt = self.dem.dt();
         let g = self.dem.grains();
         let area = self.scene.domain.length * SLAB_DEPTH;
         let has_fluid = self.fluid.is_some();
-        let samples = (0..g.len()).filter(|&i| !g.is_glued(i)).map(|i| {
-            let drag = if has_fluid {
-                g.external_dv_last[i] / dt
-            } else {
-                DVec2::ZERO
-            };
-            GrainSample {
+        // the drag acceleration of every grain at this instant (zero without a fluid)
+        let drag: Vec<DVec2> = match &self.fluid {
+            Some(f) => (0..g.len())
+                .map(|i| {
+                    crate::forces::drag_acceleration(
+                        &f.law, &f.table, &g.ext[i], g.pos[i], g.vel[i],
+                    )
+                })
+                .collect(),
+            None => vec![DVec2::ZERO; g.len()],
+        };
+        let samples = (0..g.len())
+            .filter(|&i| !g.is_glued(i))
+            .map(|i| GrainSample {
                 z: g.pos[i].y,
                 mass: g.mass[i],
                 vel: [g.vel[i].x, g.vel[i].y],
-                acc: [drag.x, drag.y - 1.0],
-            }
-        });
+                acc: [drag[i].x, drag[i].y - 1.0],
+            });
         if let Some(b) = self.stats.blocks.last_mut() {
             b.profile.add_sample(samples);
         }
@@ -676,7 +684,7 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
             }
             m0 += g.mass[i];
             if has_fluid {
-                tg += g.mass[i] * g.external_dv_last[i].x / dt;
+                tg += g.mass[i] * drag[i].x;
             }
         }
         for i in 0..g.len() {
@@ -696,6 +704,12 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
         self.stats.tau_g0.push(tg / area);
         self.stats.m0.push(m0 / area);
         self.stats.in_flight.push(flying as f64);
+        let (n, sum) = (0..g.len())
+            .filter(|&i| !g.is_glued(i))
+            .fold((0usize, 0.0), |(n, s), i| (n + 1, s + g.vel[i].length()));
+        self.stats
+            .mean_speed
+            .push(if n > 0 { sum / n as f64 } else { 0.0 });
         let view = SampleView {
             time: self.dem.time(),
             grains: self.dem.grains(),

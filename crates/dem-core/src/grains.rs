@@ -40,9 +40,6 @@ pub struct Grains {
     /// Constants of the external force for this grain (e.g. its drag coefficients: see
     /// [`crate::Dem::set_external_constants`]); opaque to the DEM, carried through re-sorting.
     pub ext: Vec<[f64; 4]>,
-    /// Velocity change by non-contact forces in the last full step (only recorded when the
-    /// external force asks for it: see [`crate::ExternalForce::RECORD`]).
-    pub external_dv_last: Vec<DVec2>,
     /// Velocity change by non-contact forces accumulated since the last
     /// [`Grains::take_external_accumulator`] (only when recorded).
     pub external_dv_accum: Vec<DVec2>,
@@ -75,7 +72,6 @@ impl Grains {
             .push(if glued { 0.0 } else { 1.0 / (0.4 * m * r * r) });
         self.force.push(DVec2::ZERO);
         self.torque.push(0.0);
-        self.external_dv_last.push(DVec2::ZERO);
         self.external_dv_accum.push(DVec2::ZERO);
     }
 
@@ -128,7 +124,6 @@ impl Grains {
         apply(&mut self.inv_inertia, order);
         apply(&mut self.force, order);
         apply(&mut self.torque, order);
-        apply(&mut self.external_dv_last, order);
         apply(&mut self.external_dv_accum, order);
     }
 
@@ -147,7 +142,6 @@ impl Grains {
             self.inv_inertia.len(),
             self.force.len(),
             self.torque.len(),
-            self.external_dv_last.len(),
             self.external_dv_accum.len(),
         ]
         .iter()

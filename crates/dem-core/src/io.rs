@@ -221,7 +221,6 @@ pub fn write_grains(w: &mut BinWriter, g: &Grains) {
     w.f64s(&g.spin);
     w.dvec2s(&g.force);
     w.f64s(&g.torque);
-    w.dvec2s(&g.external_dv_last);
     w.dvec2s(&g.external_dv_accum);
 }
 
@@ -235,7 +234,6 @@ pub fn read_grains(r: &mut BinReader<'_>) -> Result<Grains, DemError> {
     let spin = r.f64s()?;
     let force = r.dvec2s()?;
     let torque = r.f64s()?;
-    let dvl = r.dvec2s()?;
     let dva = r.dvec2s()?;
     let n = id.len();
     if [
@@ -246,7 +244,6 @@ pub fn read_grains(r: &mut BinReader<'_>) -> Result<Grains, DemError> {
         spin.len(),
         force.len(),
         torque.len(),
-        dvl.len(),
         dva.len(),
     ]
     .iter()
@@ -263,7 +260,6 @@ pub fn read_grains(r: &mut BinReader<'_>) -> Result<Grains, DemError> {
     }
     g.force = force;
     g.torque = torque;
-    g.external_dv_last = dvl;
     g.external_dv_accum = dva;
     Ok(g)
 }
@@ -282,6 +278,7 @@ pub fn write_state(w: &mut BinWriter, st: &DemState) {
     w.f64s(&st.history);
     w.f64s(&st.wall_history);
     w.dvec2s(&st.x_ref);
+    w.f64s(&st.allow2);
     w.f64s(&st.peak);
     w.f64s(&st.approach);
     let cs = &st.contact_stats;
@@ -307,6 +304,7 @@ pub fn read_state(r: &mut BinReader<'_>) -> Result<DemState, DemError> {
         history: r.f64s()?,
         wall_history: r.f64s()?,
         x_ref: r.dvec2s()?,
+        allow2: r.f64s()?,
         peak: r.f64s()?,
         approach: r.f64s()?,
         contact_stats: {

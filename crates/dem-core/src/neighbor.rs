@@ -42,6 +42,9 @@ pub struct NeighborList<M: ContactModel> {
     pub jp: Vec<u32>,
     /// CSR over the first grain: pairs of grain i as first are `first[i]..first[i+1]`.
     pub first: Vec<u32>,
+    /// Per grain (in the order of the build): the square of how far it may move from its
+    /// position at the build before the list must be rebuilt (see [`allowances`]).
+    pub allow2: Vec<f64>,
     /// Number of builds so far.
     pub builds: u64,
 }
@@ -58,6 +61,7 @@ impl<M: ContactModel> Default for NeighborList<M> {
             approach: Vec::new(),
             jp: Vec::new(),
             first: vec![0],
+            allow2: Vec::new(),
             builds: 0,
         }
     }
@@ -282,6 +286,7 @@ pub fn build<M: ContactModel>(
         approach: Vec::with_capacity(total),
         jp: Vec::new(),
         first: vec![0; n + 1],
+        allow2: Vec::new(),
         builds: old.map_or(0, |o| o.builds) + 1,
     };
     for c in chunks {
@@ -310,8 +315,89 @@ pub fn build<M: ContactModel>(
         }
     }
     finalize(&mut list, model, grains);
+    list.allow2 = allowances(&list, grains, &cells, geo);
     list
 }
+
+/// How far each grain may move before the list must be rebuilt.
+///
+/// Every pair left out of the list had a gap (distance minus radii) above the skin at the
+/// build. Give each grain an allowance a_i with a_i ≤ c_i/2, c_i the smallest gap from grain i
+/// to any grain it has no pair with: then two grains that were not paired can touch only
+/// after d_i + d_j ≥ gap_ij ≥ max(c_i, c_j) ≥ a_i + a_j, so the list stays valid while every
+/// grain keeps d_i ≤ a_i. A grain with a pair gets a = skin/2 (its nearest unpaired grain may
+/// be just beyond the skin); a grain with none (a saltating grain in flight) gets half its
+/// gap to the nearest grain, searched over a few cells around it (at most
+/// [`ALLOWANCE_RINGS`] rings): a few fast grains high above the bed no longer force a
+/// rebuild every few steps.
+fn allowances<M: ContactModel>(
+    list: &NeighborList<M>,
+    grains: &Grains,
+    cells: &Cells,
+    geo: &ListGeometry,
+) -> Vec<f64> {
+    let n = grains.len();
+    let base = 0.5 * geo.skin;
+    let mut paired = vec![false; n];
+    for (&i, &j) in list.pi.iter().zip(&list.pj) {
+        paired[i as usize] = true;
+        paired[j as usize] = true;
+    }
+    let half = 0.5 * geo.length;
+    (0..n)
+        .map(|i| {
+            if paired[i] {
+                return base * base;
+            }
+            let pi = grains.pos[i];
+            let ri = grains.radius[i];
+            let (cx, cz) = cells.coords(pi);
+            let mut gap = f64::INFINITY;
+            let mut searched = 0.0f64;
+            for ring in 1..=ALLOWANCE_RINGS as isize {
+                // cells at Chebyshev distance `ring` in (x, z)
+                for dx in -ring..=ring {
+                    for dz in -ring..=ring {
+                        if dx.abs() != ring && dz.abs() != ring && ring > 1 {
+                            continue;
+                        }
+                        let czz = cz as isize + dz;
+                        if czz < 0 || czz >= cells.ncz as isize {
+                            continue;
+                        }
+                        let cxx = (cx as isize + dx).rem_euclid(cells.ncx as isize) as usize;
+                        let c = cxx * cells.ncz + czz as usize;
+                        for &j in &cells.items[cells.start[c] as usize..cells.start[c + 1] as usize]
+                        {
+                            let j = j as usize;
+                            if j == i {
+                                continue;
+                            }
+                            let mut d = grains.pos[j] - pi;
+                            if d.x > half {
+                                d.x -= geo.length;
+                            } else if d.x < -half {
+                                d.x += geo.length;
+                            }
+                            gap = gap.min(d.length() - ri - grains.radius[j]);
+                        }
+                    }
+                }
+                // every grain within `ring` cell sizes of this one has been seen
+                searched = ring as f64 * cells.size_x.min(cells.size_z) - ri - geo.max_radius;
+                if gap <= searched || (2 * ring + 1) as usize >= cells.ncx.max(cells.ncz) {
+                    break;
+                }
+            }
+            let c = gap.min(searched.max(geo.skin)).max(geo.skin);
+            let a = 0.5 * c;
+            a * a
+        })
+        .collect()
+}
+
+/// Cell rings searched for the nearest grain of a grain without pairs.
+pub const ALLOWANCE_RINGS: usize = 6;
 
 /// Computes the derived parts of a list from its pairs: pair constants of the model and the
 /// CSR offsets over first grains. Deterministic, so a list restored from a checkpoint

@@ -185,8 +185,11 @@ fn identical_for_any_thread_count() {
 /// largest speed (issue 10). The kernels' arithmetic did not change: with the old rebuild
 /// schedule restored, the restructured kernels reproduce 0xc843_bf79_2dc0_8bb1 bit for bit;
 /// the new schedule rebuilds (and re-sorts) at other steps, which reorders the grains and
-/// hence the summation order of their forces.
-const GOLDEN_STATE_HASH: u64 = 0xa331_4ff9_1463_41e9;
+/// hence the summation order of their forces. Then 0xa331_4ff9_1463_41e9 until each grain got
+/// its own displacement allowance (half the skin; half its gap to the nearest grain for a
+/// grain without pairs), which moved the rebuilds again; the arithmetic of the kernels is
+/// unchanged.
+const GOLDEN_STATE_HASH: u64 = 0x0077_1831_096a_a166;
 
 /// Export → binary file → import continues bitwise identically (tangential histories and
 /// neighbour lists included).

@@ -79,12 +79,19 @@ pub struct DragStep {
 }
 
 /// e₁(x) = φ₁(−x) − 1 and e₂(x) = φ₂(−x) − ½ by their series, five terms each (for
-/// x < [`FAST_PATH_X`] the truncation is below x⁵/2520 < 10⁻¹⁸ relative).
+/// x < [`FAST_PATH_X`] the truncation is below x⁵/2520 < 10⁻¹⁸ relative), evaluated in
+/// Estrin's form (x, x², x⁴ independently, then short products) to keep the dependency chain
+/// of a grain's step short.
 #[inline(always)]
 fn e12_series(x: f64) -> (f64, f64) {
-    let e1 = -x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x * (1.0 / 120.0 - x / 720.0))));
-    let e2 =
-        -x * (1.0 / 6.0 - x * (1.0 / 24.0 - x * (1.0 / 120.0 - x * (1.0 / 720.0 - x / 5040.0))));
+    let x2 = x * x;
+    let x4 = x2 * x2;
+    // e₁ = −x/2 + x²/6 − x³/24 + x⁴/120 − x⁵/720
+    let e1 = x * (-0.5 + x * (1.0 / 6.0)) + x2 * x * (-1.0 / 24.0 + x * (1.0 / 120.0))
+        - x4 * x * (1.0 / 720.0);
+    // e₂ = −x/6 + x²/24 − x³/120 + x⁴/720 − x⁵/5040
+    let e2 = x * (-1.0 / 6.0 + x * (1.0 / 24.0)) + x2 * x * (-1.0 / 120.0 + x * (1.0 / 720.0))
+        - x4 * x * (1.0 / 5040.0);
     (e1, e2)
 }
 

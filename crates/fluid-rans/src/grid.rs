@@ -162,6 +162,10 @@ impl Grid {
     pub fn spacing(&self) -> &[f64] {
         &self.spacing
     }
+    /// The uniform part of the grid: (cell size, number of uniform cells from the wall).
+    pub fn uniform(&self) -> (f64, usize) {
+        (self.uniform_dz, self.n_uniform)
+    }
     /// Column height.
     pub fn height(&self) -> f64 {
         *self.faces.last().expect("grid has faces")

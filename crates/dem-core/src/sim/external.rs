@@ -48,8 +48,8 @@ pub struct Flow {
 pub trait ExternalForce: Sync {
     /// Whether [`ExternalForce::flow`] is called (skip it when false: plain velocity Verlet).
     const DRAG: bool;
-    /// Whether the velocity change by the velocity-dependent force is recorded per grain in
-    /// [`crate::Grains::external_dv_last`] and [`crate::Grains::external_dv_accum`].
+    /// Whether the velocity change by the velocity-dependent force is accumulated per grain
+    /// in [`crate::Grains::external_dv_accum`] (e.g. for the fluid's momentum exchange).
     const RECORD: bool;
     /// The constant body acceleration (e.g. (0, −g̃)).
     fn body_acceleration(&self) -> DVec2;

@@ -28,26 +28,16 @@ pub(crate) struct GrainChunk<'a, M: ContactModel> {
     pub force: &'a mut [DVec2],
     pub torque: &'a mut [f64],
     pub whist: &'a mut [M::History],
-    pub dvl: &'a mut [DVec2],
     pub dva: &'a mut [DVec2],
     pub acc: &'a mut [Acc],
     pub x_ref: &'a [DVec2],
+    /// Squared displacement allowance of each grain since the last build.
+    pub allow2: &'a [f64],
     pub ext: &'a [[f64; 4]],
     pub radius: &'a [f64],
     pub inv_mass: &'a [f64],
     pub inv_inertia: &'a [f64],
     pub wall_pair: &'a [M::Pair],
-}
-
-/// Keeps the two largest of a stream of non-negative floats given by their bits
-/// (`top.0 ≥ top.1`). The bit patterns of non-negative floats order like the floats, and
-/// integer min/max are single-cycle selects: the loop-carried chain over the grains stays
-/// short.
-#[inline(always)]
-pub(crate) fn push_top2(top: &mut (u64, u64), x: u64) {
-    let hi = x.max(top.0);
-    let lo = x.min(top.0).max(top.1);
-    *top = (hi, lo);
 }
 
 /// Force sums and integration of one chunk of grains.
@@ -94,7 +84,7 @@ pub(crate) fn grain_chunk<
     let mut maxd = 0.0f64;
     let mut floor = 0u64;
     let mut top_hits = 0u64;
-    let mut disp = (0u64, 0u64);
+    let mut moved_out = false;
     for o in 0..c.pos.len() {
         let r = c.radius[o];
         let p = c.pos[o];
@@ -179,7 +169,6 @@ pub(crate) fn grain_chunk<
                     v_end += flow.dv;
                     v_mean += flow.dv_mean;
                     if E::RECORD {
-                        c.dvl[o] = flow.dv;
                         c.dva[o] += flow.dv;
                     }
                 }
@@ -203,7 +192,8 @@ pub(crate) fn grain_chunk<
                     top_hits += 1;
                 }
             }
-            push_top2(&mut disp, (x - c.x_ref[o]).length_squared().to_bits());
+            // the list stays valid while every grain stays within its allowance
+            moved_out |= (x - c.x_ref[o]).length_squared() > c.allow2[o];
         }
         // NaN and ±∞ propagate through this per-grain sum; the flags are OR-ed as integers
         // so no floating-point dependency chain runs across grains
@@ -217,6 +207,6 @@ pub(crate) fn grain_chunk<
     res.max_overlap = maxd;
     res.floor_contacts = floor;
     res.top_hits = top_hits;
-    res.disp2 = disp;
+    res.rebuild = moved_out;
     res
 }

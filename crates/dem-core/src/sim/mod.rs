@@ -29,7 +29,7 @@ pub use params::DemParams;
 pub use state::{DemState, Diagnostics, Fnv};
 pub use stats::ContactStats;
 
-use grain_pass::{GrainChunk, PassFlags, grain_chunk, push_top2};
+use grain_pass::{GrainChunk, PassFlags, grain_chunk};
 use pairs::{Acc, ChunkScratch, PairChunk, State, pair_chunk};
 
 /// Grains per parallel task (and per accumulation chunk: the summation order depends on it,
@@ -78,22 +78,19 @@ pub(crate) struct PassResult {
     pub floor_contacts: u64,
     /// Reflections at the top.
     pub top_hits: u64,
-    /// The two largest squared displacements since the last list build (as float bits).
-    pub disp2: (u64, u64),
+    /// Some grain moved beyond its allowance since the last list build.
+    pub rebuild: bool,
 }
 
 impl PassResult {
     fn merge(a: PassResult, b: PassResult) -> PassResult {
-        let mut disp2 = a.disp2;
-        push_top2(&mut disp2, b.disp2.0);
-        push_top2(&mut disp2, b.disp2.1);
         PassResult {
             finite: a.finite && b.finite,
             max_overlap: a.max_overlap.max(b.max_overlap),
             contacts: a.contacts + b.contacts,
             floor_contacts: a.floor_contacts + b.floor_contacts,
             top_hits: a.top_hits + b.top_hits,
-            disp2,
+            rebuild: a.rebuild || b.rebuild,
         }
     }
     pub(crate) const EMPTY: PassResult = PassResult {
@@ -102,7 +99,7 @@ impl PassResult {
         contacts: 0,
         floor_contacts: 0,
         top_hits: 0,
-        disp2: (0, 0),
+        rebuild: false,
     };
 }
 
@@ -377,6 +374,7 @@ impl<M: ContactModel> Dem<M> {
         let wall_pair = &self.wall_pair;
         let scratch = &self.scratch;
         let x_ref = &self.x_ref;
+        let allow2 = &self.list.allow2;
         let g = &mut self.grains;
         let (radius, inv_mass, inv_inertia, ext_c) =
             (&g.radius, &g.inv_mass, &g.inv_inertia, &g.ext);
@@ -388,7 +386,6 @@ impl<M: ContactModel> Dem<M> {
             g.force.par_chunks_mut(GRAIN_CHUNK),
             g.torque.par_chunks_mut(GRAIN_CHUNK),
             self.wall_hist.par_chunks_mut(GRAIN_CHUNK),
-            g.external_dv_last.par_chunks_mut(GRAIN_CHUNK),
             g.external_dv_accum.par_chunks_mut(GRAIN_CHUNK),
             self.acc.par_chunks_mut(GRAIN_CHUNK),
         )
@@ -396,7 +393,7 @@ impl<M: ContactModel> Dem<M> {
             .with_min_len(min_len)
             .enumerate()
             .map(
-                |(c, (pos, vel, vel_end, spin, force, torque, whist, dvl, dva, acc))| {
+                |(c, (pos, vel, vel_end, spin, force, torque, whist, dva, acc))| {
                     let base = c * GRAIN_CHUNK;
                     let end = base + pos.len();
                     let chunk = GrainChunk {
@@ -409,10 +406,10 @@ impl<M: ContactModel> Dem<M> {
                         force,
                         torque,
                         whist,
-                        dvl,
                         dva,
                         acc,
                         x_ref: &x_ref[base..end],
+                        allow2: &allow2[base..end],
                         ext: &ext_c[base..end],
                         radius: &radius[base..end],
                         inv_mass: &inv_mass[base..end],
@@ -507,7 +504,7 @@ impl<M: ContactModel> Dem<M> {
         }
         let mut res = self.pass::<E, false, false, true>(ext);
         for s in 0..steps {
-            if self.rebuild_due(res.disp2) {
+            if res.rebuild {
                 self.rebuild();
             }
             let more = s + 1 < steps;

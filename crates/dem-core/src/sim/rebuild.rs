@@ -1,12 +1,12 @@
 //! When and how the neighbour list is rebuilt.
 //!
-//! The list holds every pair within r_i + r_j + skin at its build. A pair that is not in it
-//! can only come into contact once the two grains together have moved more than the skin, so
-//! the list stays valid while the two largest displacements since the build sum to less than
-//! the skin. The displacements are measured from the positions at the build ([`Dem::x_ref`]),
-//! not bounded by the largest speed: a few fast saltating grains no longer force a rebuild
-//! every few steps, and the reference positions are part of the state, so a resumed run
-//! rebuilds at the same steps as an uninterrupted one.
+//! The list holds every pair within r_i + r_j + skin at its build. It stays valid while every
+//! grain's true displacement since the build is within its allowance (half the skin, or for a
+//! grain without pairs, such as a saltating grain in flight, half its gap to the nearest grain:
+//! `neighbor::allowances`). The displacements are measured from the positions at the build,
+//! not bounded by the largest speed, so a few fast saltating grains high above the bed no
+//! longer force a rebuild every few steps; the reference positions and allowances are part of
+//! the state, so a resumed run rebuilds at the same steps as an uninterrupted one.
 
 use super::Dem;
 use crate::contact::ContactModel;
@@ -19,13 +19,6 @@ impl<M: ContactModel> Dem<M> {
             skin: self.params.skin,
             max_radius: self.grains.max_radius(),
         }
-    }
-
-    /// Whether the list must be rebuilt before the next force evaluation, given the two
-    /// largest squared displacements since the last build.
-    #[inline]
-    pub(super) fn rebuild_due(&self, disp2: (u64, u64)) -> bool {
-        f64::from_bits(disp2.0).sqrt() + f64::from_bits(disp2.1).sqrt() > self.params.skin
     }
 
     /// Wraps positions, optionally re-sorts the grains spatially, and rebuilds the list

@@ -27,6 +27,8 @@ pub struct DemState {
     pub wall_history: Vec<f64>,
     /// Positions at the last neighbour-list build (the rebuild trigger).
     pub x_ref: Vec<DVec2>,
+    /// Squared displacement allowances of the grains since that build.
+    pub allow2: Vec<f64>,
     /// Peak overlap of each pair's current contact episode (diagnostics).
     pub peak: Vec<f64>,
     /// Approach speed at the first touch of each pair's current episode (diagnostics).
@@ -225,6 +227,7 @@ impl<M: ContactModel> Dem<M> {
             history: hist,
             wall_history: wall,
             x_ref: self.x_ref.clone(),
+            allow2: self.list.allow2.clone(),
             peak: self.list.peak.iter().map(|&v| v as f64).collect(),
             approach: self.list.approach.iter().map(|&v| v as f64).collect(),
             contact_stats: self.stats.clone(),
@@ -251,6 +254,7 @@ impl<M: ContactModel> Dem<M> {
             || st.history.len() != np * hl
             || st.wall_history.len() != n * hl
             || st.x_ref.len() != n
+            || st.allow2.len() != n
             || st.peak.len() != np
             || st.approach.len() != np
             || st.pi.iter().chain(&st.pj).any(|&k| k as usize >= n)
@@ -271,6 +275,7 @@ impl<M: ContactModel> Dem<M> {
             pi: st.pi,
             pj: st.pj,
             shift: st.shift,
+            allow2: st.allow2,
             peak: st.peak.iter().map(|&v| v as f32).collect(),
             approach: st.approach.iter().map(|&v| v as f32).collect(),
             builds: st.builds,
