@@ -11,11 +11,12 @@
 //! **Which runs enter the fits.** A run is used when it finished (`status` "finished"),
 //! reports Q and τ_g(0), is not flagged "never stationary" (`equilibration.stationary`
 //! false) and its transport did not cease. Transport counts as **ceased** when the summary
-//! says so (`transport_ceased` true), or Q ≤ 2 σ_Q (consistent with 0), or the mean Q of the
-//! last quarter of the averaging window is below [`CEASED_FRACTION`] of the window's mean
-//! (read from the running means in `error_vs_time`). Eq. (taug) holds for continuous
-//! transport only: a resting bed carries the whole stress (τ_g(0) ≈ τ) and would drag τ_t
-//! to 0.
+//! says so (`transport_ceased`, the run's own test on its full Q series: [`transport_ceased`];
+//! for summaries without it, the same test on the tail reconstructed from the running means
+//! in `error_vs_time`), or Q ≤ 0. Separately, a run whose Q is within 2 σ_Q of 0 is left out
+//! as **no measurable transport** (a creeping or resting bed: its τ_g(0) ≈ τ). Eq. (taug)
+//! holds for continuous transport only: a resting bed carries the whole stress and would drag
+//! τ_t to 0.
 //!
 //! **Fits.** Slope fixed at 1 (the seed's method): τ_t = Σ w_i (τ_i − τ_g,i(0))/Σ w_i with
 //! w_i = 1/σ_i² from each run's batch-means error of τ_g(0) (unweighted when an error is
@@ -42,9 +43,28 @@ use crate::fit::fit_threshold;
 use crate::laws::{ThresholdLaw, f_s};
 use crate::plot::{Figure, Series};
 
-/// Transport counts as ceased when the last quarter's mean Q is below this fraction of the
-/// window's mean.
-pub const CEASED_FRACTION: f64 = 0.1;
+/// Transport counts as ceased when the mean Q over the last [`CEASED_TAIL`] of the samples is
+/// below this fraction of its mean over the whole window (a finite box near the threshold can
+/// lose its last grains in flight; eq. (taug) then no longer applies). The one definition:
+/// runs report it (`transport_ceased` in `summary.json`, from [`transport_ceased`]) and the
+/// analysis uses theirs.
+pub const CEASED_FRACTION: f64 = 0.05;
+
+/// The tail of the averaging window (fraction of its samples) that [`CEASED_FRACTION`] looks at.
+pub const CEASED_TAIL: f64 = 0.2;
+
+/// Whether transport ceased in the sampled series `q` of the averaging window (see
+/// [`CEASED_FRACTION`]); `None` below 20 samples.
+pub fn transport_ceased(q: &[f64]) -> Option<bool> {
+    let n = q.len();
+    (n >= 20).then(|| {
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        let all = mean(q);
+        let tail_len = ((n as f64 * CEASED_TAIL).round() as usize).max(1);
+        let tail = mean(&q[n - tail_len..]);
+        all > 0.0 && tail < CEASED_FRACTION * all
+    })
+}
 
 /// The two threshold estimates disagree beyond this many combined standard errors.
 pub const DISAGREE_SIGMAS: f64 = 2.0;
@@ -182,8 +202,9 @@ impl RunRecord {
             })
         };
         let res = |name: &str| num(v, &["results", name, "value"]);
-        // mean Q of the last quarter of the window from the running means:
-        // (Q_end T_end − Q_a T_a)/(T_end − T_a) with T_a the record nearest to 3/4 T_end
+        // mean Q of the window's tail from the running means (summaries without
+        // `transport_ceased`): (Q_end T_end − Q_a T_a)/(T_end − T_a) with T_a the record
+        // nearest to (1 − CEASED_TAIL) T_end
         let q_last_quarter = v
             .get("error_vs_time")
             .and_then(Value::as_array)
@@ -195,9 +216,8 @@ impl RunRecord {
                     .collect();
                 let &(t_end, q_end) = pts.last()?;
                 let &(t_a, q_a) = pts.iter().min_by(|a, b| {
-                    (a.0 - 0.75 * t_end)
-                        .abs()
-                        .total_cmp(&(b.0 - 0.75 * t_end).abs())
+                    let at = (1.0 - CEASED_TAIL) * t_end;
+                    (a.0 - at).abs().total_cmp(&(b.0 - at).abs())
                 })?;
                 (t_end - t_a > 0.05 * t_end).then(|| (q_end * t_end - q_a * t_a) / (t_end - t_a))
             });
@@ -256,15 +276,16 @@ impl RunRecord {
             && q.value <= 2.0 * e
         {
             return Some(format!(
-                "Q = {:.3e} is within 2 sigma ({e:.3e}) of 0",
+                "no measurable transport: Q = {:.3e} is within 2 sigma ({e:.3e}) of 0",
                 q.value
             ));
         }
-        if let Some(l) = self.q_last_quarter
+        if self.ceased_reported.is_none()
+            && let Some(l) = self.q_last_quarter
             && l < CEASED_FRACTION * q.value
         {
             return Some(format!(
-                "Q of the last quarter {l:.3e} < {CEASED_FRACTION} x mean {:.3e}",
+                "Q of the last {CEASED_TAIL} of the window {l:.3e} < {CEASED_FRACTION} x mean {:.3e}",
                 q.value
             ));
         }

@@ -122,7 +122,7 @@ fn ceased_runs_are_kept_out_of_the_fit() {
     let v = a.runs.iter().find(|v| v.id == "dead").unwrap();
     assert!(!v.used && v.ceased.as_deref().unwrap().contains("2 sigma"));
     let v = a.runs.iter().find(|v| v.id == "dying").unwrap();
-    assert!(v.ceased.as_deref().unwrap().contains("last quarter"));
+    assert!(v.ceased.as_deref().unwrap().contains("of the window"));
     // were it used, the resting bed would pull tau_t towards 0
     let mut all = recs.clone();
     for r in &mut all {
@@ -195,14 +195,14 @@ fn bedload_is_read_at_the_threshold_not_at_the_runs_theta() {
 
 #[test]
 fn records_from_summaries_treat_missing_fields_as_unknown() {
-    // running means: Q = 1 for 3/4 of the window, then 0.05 (instantaneous)
+    // running means: Q = 1 for 3/4 of the window, then 0.02 (instantaneous)
     let recs: Vec<_> = (1..=8)
         .map(|k| {
             let t = 10.0 * k as f64;
             let q = if k <= 6 {
                 1.0
             } else {
-                (60.0 + 0.05 * (t - 60.0)) / t
+                (60.0 + 0.02 * (t - 60.0)) / t
             };
             json!({"time": t, "averaged": t, "Q": q})
         })
@@ -222,13 +222,13 @@ fn records_from_summaries_treat_missing_fields_as_unknown() {
     assert_eq!(r.stationary, None);
     assert_eq!(r.tau_g0.unwrap().error, None);
     assert!((r.d_star - 2000f64.sqrt() * 0.368).abs() < 1e-12);
-    // last quarter from t = 60 to 80: mean 0.05
+    // the tail from the record nearest to 0.8 x 80 = 64 (t = 60) to 80: mean 0.02
     assert!(
-        (r.q_last_quarter.unwrap() - 0.05).abs() < 1e-12,
+        (r.q_last_quarter.unwrap() - 0.02).abs() < 1e-12,
         "{:?}",
         r.q_last_quarter
     );
-    assert!(r.ceased().unwrap().contains("last quarter"));
+    assert!(r.ceased().unwrap().contains("of the window"));
     // drag and stationarity when reported
     let mut v2 = v.clone();
     v2["drag"] = json!({"law": "spherical", "re_c": {"value": 96.0}, "cd_inf": {"value": 0.0},

@@ -231,11 +231,11 @@ fn dem(a: &DemBenchArgs) -> Result<()> {
         a.steps
     );
     crate::outln!(
-        "ratio saltus_1_thread/lammps_1_rank = {:.2} (target >= 3)",
+        "ratio saltus_1_thread/lammps_1_rank = {:.2} (target >= 4)",
         s1 / l1
     );
     crate::outln!(
-        "ratio saltus_2_threads/saltus_1_thread = {:.2} (target >= 1.7)",
+        "ratio saltus_2_threads/saltus_1_thread = {:.2} (target >= 1.8)",
         s2 / s1
     );
     crate::outln!("ratio saltus_2_threads/lammps_2_ranks = {:.2}", s2 / l2);

@@ -216,17 +216,21 @@ fn runs_killed_at_random_moments_resume_bitwise_identically() {
     let json = |d: &Path| -> serde_json::Value {
         serde_json::from_slice(&std::fs::read(d.join("summary.json")).unwrap()).unwrap()
     };
-    let (a, b) = (json(&full), json(&cut));
-    for key in [
-        "status",
-        "results",
-        "numerics",
-        "relative_error_of_Q",
-        "momentum_balance",
-    ] {
+    // everything but what depends on the wall clock or the command line
+    let strip = |mut v: serde_json::Value| {
+        let o = v.as_object_mut().unwrap();
+        o.remove("saltus");
+        o["time"].as_object_mut().unwrap().remove("wall");
+        for row in o["error_vs_time"].as_array_mut().unwrap() {
+            row.as_object_mut().unwrap().remove("wall_s");
+        }
+        v
+    };
+    let (a, b) = (strip(json(&full)), strip(json(&cut)));
+    for key in a.as_object().unwrap().keys() {
         assert_eq!(a[key], b[key], "summary.json {key} differs");
     }
-    assert_eq!(a["time"]["simulated"], b["time"]["simulated"]);
+    assert_eq!(a, b, "summary.json differs");
     let status: serde_json::Value =
         serde_json::from_slice(&std::fs::read(cut.join("status.json")).unwrap()).unwrap();
     assert_eq!(status["state"], "finished");

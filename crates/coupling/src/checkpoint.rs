@@ -300,6 +300,7 @@ pub fn restore<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure>(
         &mut s.tau_g0,
         &mut s.m0,
         &mut s.in_flight,
+        &mut s.mean_speed,
     ] {
         *dst = ser.next().ok_or_else(bad)?;
     }

@@ -85,7 +85,8 @@ impl VelocityTable {
         if z < self.fast_top {
             // uniform cells: the interval directly (z ≤ 0 maps to interval 0 at z = 0, u = 0)
             let zc = if z > 0.0 { z } else { 0.0 };
-            let k = (zc * self.inv_dz + 0.5) as usize;
+            // (clamped: z a few ulps below the last uniform centre can round one past it)
+            let k = ((zc * self.inv_dz + 0.5) as usize).min(self.slope.len() - 1);
             return self.u[k] + self.slope[k] * (zc - self.z[k]);
         }
         self.at_above(z)
@@ -107,8 +108,9 @@ impl VelocityTable {
 }
 
 /// Gravity with buoyancy plus drag from the fluid velocity at the grain, integrated together
-/// with the grain's other forces over each step (`saltus_drag_laws::integrate`): exact for a
-/// held grain and for a settling grain, for any dt/τ_p. Grain density 1, body acceleration
+/// with the grain's other forces over each step (`saltus_drag_laws::integrate`): exact for
+/// Stokes drag and for a held grain at any dt/τ_p, otherwise accurate to the path taken (see
+/// that module's documentation for the measured errors). Grain density 1, body acceleration
 /// (0, −1) (internal units: g̃ = 1). The fluid velocity is taken at the grain's predicted
 /// mid-step height z + v_z dt/2 and held over the step (second order for a grain crossing a
 /// shear flow); when the step is stiff (dt/τ_p ≳ 10⁻³) the adaptive path follows the grain
@@ -179,21 +181,12 @@ pub fn drag_constants<D: DragLaw>(law: &D, fluid: Fluid, r: f64) -> [f64; 4] {
 }
 
 /// Volume of the part of a sphere of radius `r` below height `x` relative to its centre,
-/// up to a constant: π(R²x − x³/3) with x clipped to [−R, R] ([`slice_volume`] is a difference
-/// of two of these).
+/// up to a constant: π(R²x − x³/3) with x clipped to [−R, R] (the volume between two
+/// heights is the difference of two of these).
 #[inline(always)]
 fn cap_volume(r: f64, x: f64) -> f64 {
     let x = x.clamp(-r, r);
     std::f64::consts::PI * (r * r * x - x * x * x / 3.0)
-}
-
-/// Volume of the part of a sphere of radius `r` centred at `zc` between heights `a` < `b`:
-/// π[R²(x₁−x₀) − (x₁³−x₀³)/3] with x clipped to [−R, R].
-#[inline]
-pub fn slice_volume(r: f64, zc: f64, a: f64, b: f64) -> f64 {
-    let x0 = (a - zc).clamp(-r, r);
-    let x1 = (b - zc).clamp(-r, r);
-    std::f64::consts::PI * (r * r * (x1 - x0) - (x1 * x1 * x1 - x0 * x0 * x0) / 3.0)
 }
 
 /// Per-cell exchange buffers, reused between fluid updates.
@@ -290,6 +283,11 @@ pub fn project_exchange<D: DragLaw>(
                 // the slice volumes as differences of the cap volume F(face) below each face
                 // (each face evaluated once)
                 let mut below = cap_volume(r, faces[lo] - z);
+                // the force is spread over the part of the grain inside the column (a grain
+                // cut by the floor gives all of it to the cells it overlaps: the fluid gets
+                // exactly minus what the grain received)
+                let inside = cap_volume(r, faces[hi + 1] - z) - below;
+                let inv_in = if inside > 0.0 { 1.0 / inside } else { inv_vp };
                 for c in lo..=hi {
                     let up = cap_volume(r, faces[c + 1] - z);
                     let v = up - below;
@@ -298,7 +296,7 @@ pub fn project_exchange<D: DragLaw>(
                         continue;
                     }
                     phi[c] += v * inv_vol[c];
-                    let w = v * inv_vp * inv_vol[c];
+                    let w = v * inv_in * inv_vol[c];
                     force[c] += fx * w;
                     beta[c] += b * w;
                 }

@@ -113,10 +113,7 @@ pub struct FlightReport {
     pub takeoffs: u64,
 }
 
-/// Transport counts as ceased when the mean Q over the last fifth of the samples is below
-/// this fraction of its mean over the whole window (a finite box near the threshold can lose
-/// its last grains in flight; eq. (taug) then no longer applies).
-pub const CEASED_FRACTION: f64 = 0.05;
+pub use saltus_analysis::campaign::CEASED_FRACTION;
 
 impl RunReport {
     /// Collects the report of a simulation.
@@ -183,13 +180,7 @@ impl RunReport {
             },
             takeoffs: st.flight.takeoffs,
         };
-        let n = st.q.len();
-        let transport_ceased = (n >= 20).then(|| {
-            let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-            let all = mean(&st.q);
-            let tail = mean(&st.q[n - n / 5..]);
-            all > 0.0 && tail < CEASED_FRACTION * all
-        });
+        let transport_ceased = saltus_analysis::campaign::transport_ceased(&st.q);
         let contact = sim.dem.contact_stats().clone();
         let warnings = warnings(
             sim,
@@ -696,8 +687,18 @@ fn plots(dir: &Path, r: &RunReport, notes: &mut Vec<String>) {
         // masses over all samples (else ⟨v_x⟩ is a handful of grains and swamps the panel)
         let samples = r.series[0].len().max(1) as f64;
         let bin_mass = p.dz * r.scene.domain.length * crate::forces::SLAB_DEPTH * samples;
-        let enough =
+        let well_sampled =
             |k: usize| p.rho[k] * bin_mass >= PLOT_MIN_GRAINS * std::f64::consts::FRAC_PI_6;
+        // a bed that has been blown apart (tiny or eroded beds) may have no well-sampled bin
+        // above z_s − 3 d: then draw every bin that holds grains at all and say so
+        let sparse = !(0..p.z.len()).any(|k| keep(k) && well_sampled(k));
+        if sparse {
+            notes.push(format!(
+                "profiles.png: no bin above z_s - 3 d holds {PLOT_MIN_GRAINS} grain masses over the \
+                 window; grain averages drawn from every occupied bin (noisy)"
+            ));
+        }
+        let enough = |k: usize| (sparse && p.rho[k] > 0.0) || well_sampled(k);
         let line = |label: &str, v: &[f64]| Series {
             label: label.into(),
             points: (0..p.z.len())

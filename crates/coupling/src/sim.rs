@@ -308,9 +308,16 @@ const MAX_WORK: u64 = 2_000_000;
 pub const SERIAL_BELOW_GRAINS: usize = 2500;
 
 /// The thread count used when the caller does not pin one: 1 for small systems, else the
-/// global rayon pool (`None`).
+/// size of rayon's global pool (which honours `RAYON_NUM_THREADS`). Always a concrete count:
+/// the DEM then runs on a dedicated pool that the step loop enters once per call, rather
+/// than handing every pass from the calling thread to the global pool (with
+/// `RAYON_NUM_THREADS=1` that hand-off made a 3 200-grain run 3x slower than `--threads 1`).
 pub(crate) fn default_threads(grains: usize) -> Option<usize> {
-    (grains < SERIAL_BELOW_GRAINS).then_some(1)
+    Some(if grains < SERIAL_BELOW_GRAINS {
+        1
+    } else {
+        rayon::current_num_threads()
+    })
 }
 
 pub(crate) fn dem_params(scene: &Scene) -> DemParams {

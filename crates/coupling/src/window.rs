@@ -118,7 +118,13 @@ impl Stationarity {
             .or_else(|| blocks.iter().rposition(filled))
             .unwrap_or(0);
         let t_kept = blocks.get(first_block).map_or(t_detected, |b| b.t_start);
-        let k = t.partition_point(|&x| x < t_kept - 1e-9);
+        // a sample taken at a report time belongs to the block that ends there: count the
+        // kept samples from the blocks themselves (one per sample), not from the times
+        let kept: u64 = blocks[first_block.min(blocks.len())..]
+            .iter()
+            .map(|b| b.profile.samples)
+            .sum();
+        let k = t.len().saturating_sub(kept as usize);
         let est = |v: &[f64]| batch_means_converged(&v[k..]).unwrap_or((f64::NAN, f64::NAN));
         Some(Self {
             t_detected,

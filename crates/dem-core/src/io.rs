@@ -18,7 +18,7 @@ fn io_err(path: &Path, reason: impl std::fmt::Display) -> DemError {
     }
 }
 
-/// Writes `bytes` to `path` atomically and durably (temporary `.tmp.NAME` in the same
+/// Writes `bytes` to `path` atomically and durably (a unique temporary `.tmp.PID-N.NAME` in the same
 /// directory, fsync, rename, directory fsync), so readers never see a half-written file.
 /// The implementation is [`saltus_units::fs::write_atomic`], shared by every crate that
 /// writes outputs; this wrapper keeps the DEM's error type.

@@ -28,24 +28,35 @@
 //! * **exact for linear (Stokes) drag** for any dt/τ_p, with any constant `a`;
 //! * **exact at equilibrium**: if `a` balances the drag (a held grain, a grain at its
 //!   terminal velocity) nothing changes and the drag impulse is exactly F dt;
-//! * second order in the nonlinearity of a(w) otherwise.
+//! * second order in the nonlinearity of a(w) otherwise (one linearisation per step).
 //!
-//! When x = dt max(λ∥, λ⊥) is below [`FAST_PATH_X`] (every grain of a saltation run: x ~ 10⁻⁵)
-//! the φ functions are evaluated by their series (truncation < 10⁻¹⁸ relative) and the step is
-//! one evaluation of the law. Above it (stiff, viscous conditions), the step is cut
-//! adaptively: each piece is checked against two half pieces (step doubling), accepted when
-//! their difference is below [`ADAPTIVE_TOLERANCE`] relative to |y| + |a| h, and improved by
-//! Richardson extrapolation (third order). Measured against adaptive Radau solutions of the
-//! settling problem from rest, the adaptive path stays within ~10⁻⁷ relative for
-//! dt/τ_p = 0.01…10 and every law (`tests/integrate.rs`).
+//! It is *not* exact for nonlinear drag away from equilibrium: there the accuracy is that of
+//! the path taken.
+//!
+//! **Fast path.** When x = dt max(λ∥, λ⊥) is below [`FAST_PATH_X`] (every grain of a
+//! saltation run: x ~ 10⁻⁵) the φ functions are evaluated by their series (truncation
+//! < 10⁻¹⁸ relative) and the step is one evaluation of the law. Its error is the ERE's own,
+//! measured against a 1000-substep reference at x = 0.9·10⁻³ (`tests/integrate.rs`,
+//! `fast_path_against_a_fine_reference`): in flight ~5·10⁻⁸ of the step's drag impulse,
+//! falling as x² (~10⁻¹² at x = 10⁻⁵); under a contact force of ~360 g̃ up to 0.5 % of the drag
+//! impulse, and 18–30 % when the relative velocity starts at 0 (a(w) of the standard and
+//! Knudsen laws grows as √w there), which is ≤ 4.4·10⁻⁵ of the step's velocity change |a| dt;
+//! settling from rest at dt/τ_p = 10⁻⁴ stays within 2·10⁻⁷ of the exact solution. Laws
+//! linear in w (Stokes, and the C_d∞ = 0 laws at these speeds) are exact to round-off.
+//!
+//! **Adaptive path.** Above it (stiff, viscous conditions), the step is cut adaptively: each
+//! piece is checked against two half pieces (step doubling), accepted when their difference
+//! is below [`ADAPTIVE_TOLERANCE`] relative to |y| + |a| h, and improved by Richardson
+//! extrapolation (third order). Against the Gauss–Legendre quadrature of the exact settling
+//! solution from rest, it stays within 4·10⁻⁹ relative (velocity) for dt/τ_p = 0.01…10 and
+//! every law (`tests/integrate.rs`, `settling_from_rest_*`).
 
 use glam::DVec2;
 
 use crate::DragLaw;
 
 /// Below this x = dt · max(λ∥, λ⊥) a step uses the series of the φ functions in one
-/// evaluation (the ERE error is then O(x³) of the drag's own change: < 10⁻⁹ relative even for
-/// a grain starting from rest, and ~10⁻¹⁶ for the grains of a saltation run).
+/// evaluation of the law (the accuracy of that one ERE step is in the module documentation).
 pub const FAST_PATH_X: f64 = 1e-3;
 
 /// Local tolerance of the adaptive path, relative to |y| + |a| h.
@@ -95,17 +106,19 @@ fn e12_series(x: f64) -> (f64, f64) {
     (e1, e2)
 }
 
-/// e₁(x), e₂(x) for any x ≥ 0, accurate to a few ulps (series below 0.05, closed forms above).
+/// e₁(x), e₂(x) for any x ≥ 0, accurate to a few ulps: the alternating series below x = 1
+/// (terms fall as x^k/(k+2)!: 18 terms leave < 10⁻¹⁷ relative, and no cancellation between
+/// e^{−x} − 1 and x), closed forms above (where the cancellation in e^{−x} − 1 + x costs at
+/// most a few ulps of φ₂ ≥ 1/e).
 fn e12(x: f64) -> (f64, f64) {
-    if x < 0.05 {
-        // eight terms: truncation x⁸/8! relative < 10⁻¹⁵
+    if x < 1.0 {
         let mut e1 = 0.0;
         let mut e2 = 0.0;
         // Σ_{k≥1} (−x)^k/(k+1)!  and  Σ_{k≥1} (−x)^k/(k+2)!
         let mut p = 1.0;
         let mut f1 = 1.0; // (k+1)!
         let mut f2 = 2.0; // (k+2)!
-        for k in 1..=8 {
+        for k in 1..=18 {
             p *= -x;
             f1 *= (k + 1) as f64;
             f2 *= (k + 2) as f64;
@@ -277,20 +290,64 @@ fn adaptive<L: DragLaw + ?Sized>(
     }
 }
 
+/// Nodes (positive half) and weights of 16-point Gauss–Legendre quadrature on [−1, 1], for
+/// the reference solutions of this crate's tests.
+#[doc(hidden)]
+pub const GAUSS_LEGENDRE_16: [(f64, f64); 8] = [
+    (0.0950125098376374, 0.1894506104550685),
+    (0.2816035507792589, 0.1826034150449236),
+    (0.4580167776572274, 0.1691565193950025),
+    (0.6178762444026438, 0.1495959888165767),
+    (0.7554044083550030, 0.1246289712555339),
+    (0.8656312023878318, 0.0951585116824928),
+    (0.9445750230732326, 0.0622535239386479),
+    (0.9894009349916499, 0.0271524594117541),
+];
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// e₁ = φ₁(−x) − 1 = ∫₀¹ (e^{−x(1−θ)} − 1) dθ and e₂ = φ₂(−x) − ½ = ∫₀¹ (e^{−x(1−θ)} − 1) θ dθ
+    /// by composite 16-point Gauss–Legendre quadrature (64 panels: exact to round-off for
+    /// these entire integrands), with `exp_m1` inside: a reference free of the cancellation
+    /// that the closed forms suffer at small x.
+    fn e12_by_quadrature(x: f64) -> (f64, f64) {
+        use super::GAUSS_LEGENDRE_16 as GL;
+        let panels = 64;
+        let h = 0.5 / panels as f64;
+        let (mut p1, mut p2) = (0.0, 0.0);
+        for i in 0..panels {
+            let m = (2 * i + 1) as f64 * h;
+            for &(g, w) in &GL {
+                for th in [m - h * g, m + h * g] {
+                    let e = (-x * (1.0 - th)).exp_m1();
+                    p1 += w * h * e;
+                    p2 += w * h * e * th;
+                }
+            }
+        }
+        (p1, p2)
+    }
+
+    /// e₁, e₂ (φ₁ − 1, φ₂ − ½) against the quadrature across the series/closed-form switch
+    /// at x = 1, and the fast path's five-term series against them below `FAST_PATH_X`.
     #[test]
-    fn phi_series_match_closed_forms() {
-        for x in [1e-6, 1e-4, 9e-4, 0.01, 0.049, 0.051, 0.5, 3.0, 40.0] {
+    fn phi_functions_match_their_integrals() {
+        for x in [
+            1e-6, 1e-4, 9e-4, 0.01, 0.049, 0.051, 0.3, 0.5, 0.999, 1.001, 3.0, 40.0,
+        ] {
             let (e1, e2) = e12(x);
-            let phi1 = -(-x).exp_m1() / x;
-            let phi2 = ((-x).exp_m1() + x) / (x * x);
-            // closed forms lose digits at small x; compare with tolerances that allow it
-            let tol = 1e-15 / x.min(1.0);
-            assert!((e1 + 1.0 - phi1).abs() < tol, "x = {x}");
-            assert!((e2 + 0.5 - phi2).abs() < tol * 10.0, "x = {x}");
+            let (q1, q2) = e12_by_quadrature(x);
+            // relative to e₁, e₂ themselves (≈ −x/2, −x/6 at small x)
+            assert!(
+                (e1 - q1).abs() <= 1e-14 * e1.abs(),
+                "x = {x}: e1 {e1:e} vs {q1:e}"
+            );
+            assert!(
+                (e2 - q2).abs() <= 1e-14 * e2.abs(),
+                "x = {x}: e2 {e2:e} vs {q2:e}"
+            );
             if x < FAST_PATH_X {
                 let (s1, s2) = e12_series(x);
                 assert!((s1 - e1).abs() <= 4.0 * f64::EPSILON * e1.abs());

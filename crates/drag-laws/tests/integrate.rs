@@ -32,17 +32,7 @@ fn accel<L: DragLaw>(law: &L, f: Fluid, w: f64) -> f64 {
     law.force_magnitude(w, f, GRAIN.diameter) / GRAIN.mass()
 }
 
-/// 16-point Gauss–Legendre nodes and weights on [−1, 1].
-const GL: [(f64, f64); 8] = [
-    (0.0950125098376374, 0.1894506104550685),
-    (0.2816035507792589, 0.1826034150449236),
-    (0.4580167776572274, 0.1691565193950025),
-    (0.6178762444026438, 0.1495959888165767),
-    (0.7554044083550030, 0.1246289712555339),
-    (0.8656312023878318, 0.0951585116824928),
-    (0.9445750230732326, 0.0622535239386479),
-    (0.9894009349916499, 0.0271524594117541),
-];
+use saltus_drag_laws::integrate::GAUSS_LEGENDRE_16 as GL;
 
 fn gauss(f: &dyn Fn(f64) -> f64, a: f64, b: f64) -> f64 {
     let (m, h) = (0.5 * (a + b), 0.5 * (b - a));
@@ -144,13 +134,18 @@ fn laws() -> Vec<(&'static str, PaperForm)> {
 /// 6 steps) within 1e-3 of the exact solution, relative to the exact value at that time, and
 /// the terminal speed after 40 τ_p within 1e-9 of the law's closed form.
 fn check_settling(s: f64, ga: f64) {
+    check_settling_at(s, ga, &[0.01, 0.1, 1.0, 10.0], 1e-3);
+}
+
+/// [`check_settling`] at the given dt/τ_p with the given tolerance on w(t) and z(t).
+fn check_settling_at(s: f64, ga: f64, xs: &[f64], tol: f64) {
     let f = fluid(s, ga);
     for (name, law) in laws() {
         let ws = law.settling_velocity(f, GRAIN, 1.0);
         let exact = Settling::new(&law, f, ws);
         let c = law.grain_constants(f, GRAIN);
         let tau = ws; // w_s/g̃
-        for x in [0.01, 0.1, 1.0, 10.0] {
+        for &x in xs {
             let dt = x * tau;
             let steps = ((10.0 / x).ceil() as usize).max(6);
             let (mut v, mut z) = (DVec2::ZERO, 0.0);
@@ -172,7 +167,7 @@ fn check_settling(s: f64, ga: f64) {
                 }
             }
             assert!(
-                worst.0 < 1e-3 && worst.1 < 1e-3,
+                worst.0 < tol && worst.1 < tol,
                 "{name}, s = {s}, Ga = {ga}, dt/tau_p = {x}: worst relative error of w {:.2e}, of z {:.2e}",
                 worst.0,
                 worst.1
@@ -207,6 +202,79 @@ fn settling_from_rest_viscous() {
 fn settling_from_rest_nonlinear() {
     check_settling(2.65, 20.0);
     check_settling(2000.0, 10.0);
+}
+
+/// The fast path (x = dt·max(λ∥, λ⊥) < `FAST_PATH_X`: one evaluation of the law per step,
+/// the φ functions by their series): settling from rest at dt/τ_p = 10⁻⁴ (every step on the
+/// fast path, 10⁵ steps to 10 τ_p) follows the exact solution within 10⁻⁶ relative (measured:
+/// 1.3–2.0·10⁻⁷ for the standard and Knudsen laws, whose a(w) grows as √w from rest, and
+/// ~10⁻¹⁴ for the laws linear at these speeds).
+#[test]
+fn settling_from_rest_on_the_fast_path() {
+    check_settling_at(2.65, 20.0, &[1e-4], 1e-6);
+    check_settling_at(2000.0, 10.0, &[1e-4], 1e-6);
+}
+
+/// The fast path against a fine reference (the same step in 1000 substeps, each far below the
+/// fast-path x), at the largest dt that still takes the fast path (x = 0.9 · `FAST_PATH_X`).
+/// Measured (this test's output) and asserted:
+/// * in flight (a = gravity): the drag change within 10⁻⁷ of the step's drag impulse (4.8e-8
+///   for the standard law, 5.7e-8 for the Knudsen law; round-off for the laws linear in w at
+///   these speeds). The error is second order in x: at the x ≈ 10⁻⁵ of a saltation run it is
+///   ~10⁻¹² of the drag impulse;
+/// * under a contact force of ~360 g̃: the one linearisation per step misses the curvature of
+///   a(w) — up to 0.5 % of the drag impulse from w = 10, and 18–30 % when the relative velocity
+///   starts at 0, where a(w) of the standard and Knudsen laws grows as √w — but the drag
+///   impulse is then ~x/2 of the contact's, so the velocity error stays within 10⁻⁴ of the
+///   step's velocity change |a| dt (measured ≤ 4.4·10⁻⁵). The exchange stays exact: the fluid
+///   receives minus whatever the grain got.
+#[test]
+fn fast_path_against_a_fine_reference() {
+    use saltus_drag_laws::integrate::FAST_PATH_X;
+    for (name, law) in laws() {
+        let f = fluid(2000.0, 10.0);
+        let c = law.grain_constants(f, GRAIN);
+        let ws = law.settling_velocity(f, GRAIN, 1.0);
+        for (w0, a) in [
+            (10.0, DVec2::new(0.0, -1.0)),
+            (2.0, DVec2::new(0.0, -1.0)),
+            (1.0, DVec2::new(-360.0, 120.0)),
+            (0.0, DVec2::new(0.0, 360.0)),
+        ] {
+            let w0 = w0 * ws.min(10.0);
+            let y0 = DVec2::new(w0, 0.0);
+            let r = law.rates(w0, &c);
+            // the largest dt that still takes the fast path at this speed
+            let dt = (0.9 * FAST_PATH_X / r.slope.max(r.phi).max(1e-300)).min(1e-2);
+            let st = drag_step(&law, &c, y0, a, dt);
+            let n = 1000;
+            let h = dt / n as f64;
+            let (mut y, mut dv_ref) = (y0, DVec2::ZERO);
+            for _ in 0..n {
+                let sub = drag_step(&law, &c, y, a, h);
+                dv_ref += sub.dv;
+                y -= a * h + sub.dv;
+            }
+            let impulse = dv_ref.length();
+            let kick = (a * dt).length();
+            let err = (st.dv - dv_ref).length();
+            eprintln!(
+                "fast path {name:24} w0 = {w0:<8.3} |a| = {:<4.0}: error {:.1e} of the drag impulse, {:.1e} of |a| dt",
+                a.length(),
+                err / impulse.max(1e-300),
+                err / kick
+            );
+            let bound = if a.length() <= 1.0 {
+                1e-7 * impulse
+            } else {
+                1e-4 * kick
+            };
+            assert!(
+                err <= bound,
+                "{name}, w0 = {w0}, a = {a}: fast-path drag change off by {err:.2e} (drag impulse {impulse:.2e}, |a| dt {kick:.2e})"
+            );
+        }
+    }
 }
 
 /// Stokes drag is linear: the step is exact for any dt and any constant other force

@@ -1,13 +1,14 @@
 //! Atomic file output shared by every saltus crate that writes files (checkpoints, beds,
 //! summaries, CSV, plots, VTK).
 //!
-//! A target `DIR/NAME` is produced under the fixed temporary name `DIR/.tmp.NAME` (same
-//! directory, so the rename cannot cross file systems; the extension is kept, so writers that
-//! pick a format from it still work), flushed to disk (`fsync`), renamed over the target and
-//! the directory entry synced. A reader therefore sees either the old complete file or the
-//! new complete one, never a truncated file, even after `kill -9` or a power cut. The
-//! temporary name is fixed per target: a temporary left by a killed writer is overwritten by
-//! the next write of the same target and removed by [`remove_stale_temporaries`].
+//! A target `DIR/NAME` is produced under a temporary `DIR/.tmp.PID-N.NAME` (same directory,
+//! so the rename cannot cross file systems; the extension is kept, so writers that pick a
+//! format from it still work; PID and a per-process counter N make it unique, so two writers
+//! of the same target never share a temporary), flushed to disk (`fsync`), renamed over the
+//! target and the directory entry synced. A reader therefore sees either an old complete file
+//! or a new complete one, never a truncated file, even after `kill -9` or a power cut, and
+//! with concurrent writers the last rename wins whole. A temporary left by a killed writer is
+//! removed by [`remove_stale_temporaries`].
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -39,12 +40,20 @@ fn context(path: &Path, e: impl std::fmt::Display) -> WriteError {
     }
 }
 
-/// The temporary file under which `path` is written: `.tmp.NAME` beside it.
+/// A fresh temporary file name under which `path` is written: `.tmp.PID-N.NAME` beside it
+/// (unique per call within a process, and across processes by the PID).
 pub fn temporary_path(path: &Path) -> Result<PathBuf, WriteError> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
     let name = path
         .file_name()
         .ok_or_else(|| context(path, "not a file path"))?;
-    Ok(parent(path).join(format!("{TEMP_PREFIX}{}", name.to_string_lossy())))
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    Ok(parent(path).join(format!(
+        "{TEMP_PREFIX}{}-{n}.{}",
+        std::process::id(),
+        name.to_string_lossy()
+    )))
 }
 
 fn parent(path: &Path) -> &Path {
@@ -98,7 +107,7 @@ pub fn sync_dir(dir: &Path) {
     }
 }
 
-/// Removes temporaries left in `dir` by killed writers: this module's `.tmp.NAME` files
+/// Removes temporaries left in `dir` by killed writers: this module's `.tmp.*` files
 /// and the `.NAME.tmp-PID` files of saltus 0.1 and earlier. Returns how many were removed.
 /// Call it only when no other process writes into `dir`.
 pub fn remove_stale_temporaries(dir: &Path) -> usize {
@@ -161,14 +170,42 @@ mod tests {
         .unwrap_err();
         assert!(err.to_string().contains("plot.png") && err.to_string().contains("encoder"));
         assert_eq!(std::fs::read(&p).unwrap(), b"old");
-        assert!(!temporary_path(&p).unwrap().exists());
+        let names: Vec<_> = std::fs::read_dir(&d).unwrap().flatten().collect();
+        assert_eq!(names.len(), 1, "the temporary is removed: {names:?}");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn concurrent_writers_of_one_target_never_leave_a_mixed_file() {
+        let d = scratch("concurrent");
+        let p = d.join("manifest.json");
+        let a = vec![b'a'; 1 << 16];
+        let b = vec![b'b'; 1 << 16];
+        std::thread::scope(|s| {
+            for bytes in [&a, &b] {
+                let p = &p;
+                s.spawn(move || {
+                    for _ in 0..50 {
+                        write_atomic(p, bytes).unwrap();
+                    }
+                });
+            }
+        });
+        let got = std::fs::read(&p).unwrap();
+        assert!(
+            got == a || got == b,
+            "a mixed or truncated file of {} bytes",
+            got.len()
+        );
+        let names: Vec<_> = std::fs::read_dir(&d).unwrap().flatten().collect();
+        assert_eq!(names.len(), 1, "{names:?}");
         let _ = std::fs::remove_dir_all(&d);
     }
 
     #[test]
     fn stale_temporaries_are_removed() {
         let d = scratch("stale");
-        std::fs::write(d.join(".tmp.summary.json"), b"x").unwrap();
+        std::fs::write(d.join(".tmp.4321-0.summary.json"), b"x").unwrap();
         std::fs::write(d.join(".summary.json.tmp-1234"), b"x").unwrap();
         std::fs::write(d.join("summary.json"), b"keep").unwrap();
         std::fs::write(d.join(".hidden"), b"keep").unwrap();

@@ -277,7 +277,8 @@ impl<M: ContactModel> Dem<M> {
     ) -> PassResult {
         let n = self.grains.len();
         let nchunks = n.div_ceil(GRAIN_CHUNK);
-        let min_len = if nchunks < MIN_PARALLEL_CHUNKS {
+        // one thread (a one-thread pool, or no pool and a one-thread global pool): serial
+        let min_len = if nchunks < MIN_PARALLEL_CHUNKS || rayon::current_num_threads() == 1 {
             nchunks.max(1)
         } else {
             1
@@ -491,10 +492,11 @@ impl<M: ContactModel> Dem<M> {
             return Ok(());
         }
         // One hop into the pool for the whole run: nested parallel loops then run on its
-        // threads without a hand-off per kernel.
+        // threads without a hand-off per kernel. Without a dedicated pool, `rayon::scope`
+        // makes the same single hop into the global pool (it runs its body on a worker).
         match self.pool.clone() {
             Some(pool) => pool.install(|| self.run_inner(steps, ext)),
-            None => self.run_inner(steps, ext),
+            None => rayon::scope(|_| self.run_inner(steps, ext)),
         }
     }
 

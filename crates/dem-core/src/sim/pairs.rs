@@ -165,7 +165,9 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
         if COMMIT {
             hist[k] = h;
             // episode diagnostics: approach speed at first touch, then the peak overlap
-            let (pk, ov) = (peak[k], overlap as f32);
+            // (a touching pair's peak is never 0, even where the overlap rounds to 0: after a
+            // rebuild an open episode is recognised by peak > 0)
+            let (pk, ov) = (peak[k], (overlap as f32).max(f32::MIN_POSITIVE));
             approach[k] = if pk == 0.0 { -vn as f32 } else { approach[k] };
             peak[k] = if ov > pk { ov } else { pk };
         }
