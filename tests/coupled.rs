@@ -94,6 +94,36 @@ fn resumed_run_is_bitwise_identical_to_an_uninterrupted_one() {
     assert!(e.to_string().contains("scene"), "{e}");
 }
 
+/// Bitwise identical coupled runs on 1 and 2 threads with enough grains (> 4 chunks of 512)
+/// that the DEM passes, the drag path and the projection actually split across threads
+/// (the resume test above runs below that size and so compares serial with serial).
+#[test]
+fn coupled_run_is_identical_on_one_and_two_threads() {
+    let mut s = Scene::default_scene();
+    s.domain.length = 330.0;
+    s.domain.height = 60.0;
+    s.domain.bed_layers = 7.0;
+    s.flow.as_mut().unwrap().fluid_every = 7;
+    s.time.spin_up = 0.2;
+    s.time.duration = 0.6;
+    s.time.max_wall_seconds = None;
+    let here = Path::new(".");
+    let mut hashes = Vec::new();
+    let mut grains = 0;
+    for threads in [1, 2] {
+        let mut sim = build(s.clone(), here, Some(threads), |_, _| {}).unwrap();
+        assert_eq!(sim.run(&mut ()), StopReason::Duration);
+        grains = sim.report().grains.0;
+        hashes.push((sim.state_hash(), sim.report().series.clone()));
+    }
+    assert!(grains > 4 * 512, "{grains} grains: too few to split");
+    assert_eq!(hashes[0].0, hashes[1].0, "state after 1 and 2 threads");
+    assert_eq!(
+        hashes[0].1, hashes[1].1,
+        "time series after 1 and 2 threads"
+    );
+}
+
 /// Below the cessation threshold no grain moves and the fluid above the bed is the
 /// clear-water law of the wall the closure implies, u/u* = f_u((z − z_d) u*/ν), with z_d the
 /// height of the effective wall (the bed's displacement height, fitted once). Subaqueous
@@ -328,8 +358,12 @@ fn long_default_scene_momentum_balance() {
 /// The raw steady momentum balance τ_f(z) + τ_g(z) = τ (physics notes §7.7: within 1 % in a
 /// steady state), with nothing added back: on a case that becomes steady within the window,
 /// the stiff creeping-bedload scene (laminar Couette flow over a creeping bed; the fluid's
-/// viscous time over the column is ~1 √(d/g̃)). This checks the physics of the exchange
-/// (what the grains get, the fluid loses, and the bed carries the rest), not only the solver.
+/// viscous time over the column is ~1 √(d/g̃)). With nothing added back, this checks that the
+/// time-averaged statistics close: the fluid stress and the grain-borne stress built from
+/// the grains' accelerations add up to the applied stress. It is a consistency check of the
+/// averages on a laminar, slowly creeping case, not a test of turbulent saltation; the exchange
+/// itself (the fluid gets exactly minus the grains' drag momentum) is checked directly in
+/// `saltus_coupling::forces` (`projection_gives_the_fluid_exactly_the_grains_momentum`).
 #[test]
 fn raw_momentum_balance_closes_in_a_steady_bedload_case() {
     let mut s = scene_file("stiff_creeping_bedload.ron");

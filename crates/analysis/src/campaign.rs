@@ -190,7 +190,9 @@ impl RunRecord {
         });
         let d_star = num(v, &["D_star_drag", "value"])
             .or_else(|| {
+                // Re_c = 0 (no viscous term) has no D* of this form: fall back to √s d⁺
                 drag.as_ref()
+                    .filter(|d| d.re_c_effective > 0.0)
                     .map(|d| (24.0 * s / d.re_c_effective).sqrt() * d_plus)
             })
             .unwrap_or(s.sqrt() * d_plus);

@@ -61,8 +61,10 @@ fn mean_var(x: &[f64]) -> (f64, f64) {
 
 /// Statistical inefficiency g = 1 + 2 Σ_t (1 − t/n) C(t)/C(0) of `x` (≥ 1), the sum truncated
 /// at the first lag where the normalised autocorrelation C(t)/C(0) is ≤ 0, with lags spaced
-/// increasingly (t += 1 + ⌊t/20⌋, each evaluated lag standing for the ones it skips: the
-/// "fast" estimator of pymbar's `statisticalInefficiency`). A constant series gives 1.
+/// increasingly (t += 1 + ⌊t/20⌋, each evaluated lag standing for the ones it skips). This
+/// is in the spirit of the `fast` option of pymbar's `statisticalInefficiency` but not the
+/// same spacing (pymbar grows the increment by one per evaluated lag), so values differ from
+/// pymbar's in the last digits. A constant series gives 1.
 pub fn statistical_inefficiency(x: &[f64]) -> f64 {
     let n = x.len();
     if n < 3 {

@@ -117,6 +117,14 @@ impl Values {
                         "an axis needs at least one value (count >= 1)",
                     ));
                 }
+                if *count > MAX_RUNS {
+                    return Err(bad(
+                        format!("count: {count}"),
+                        &format!(
+                            "at most {MAX_RUNS} values (a campaign holds at most {MAX_RUNS} runs)"
+                        ),
+                    ));
+                }
                 if !(from.is_finite() && to.is_finite()) {
                     return Err(bad(format!("from: {from}, to: {to}"), "must be finite"));
                 }
@@ -153,6 +161,10 @@ impl Values {
         Ok(v)
     }
 }
+
+/// The largest number of runs a campaign may expand to (each run is a directory with its
+/// own scene; more than this is a mistake in an axis rather than a campaign).
+pub const MAX_RUNS: usize = 10_000;
 
 /// Axes of the product; each is optional.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -592,10 +604,25 @@ pub fn expand(c: &Campaign, campaign_dir: &Path) -> Result<Expansion, CampaignEr
             }
         }
     }
+    let total = axes
+        .iter()
+        .try_fold(1usize, |acc, (_, v)| acc.checked_mul(v.len()))
+        .unwrap_or(usize::MAX);
+    if total.saturating_mul(rows.len()) > MAX_RUNS {
+        return Err(CampaignError::Invalid {
+            field: "axes".into(),
+            value: format!(
+                "{} rows x {} axis combinations = {} runs",
+                rows.len(),
+                total,
+                total.saturating_mul(rows.len())
+            ),
+            allowed: format!("at most {MAX_RUNS} runs per campaign (split it into several)"),
+        });
+    }
     let mut runs = Vec::new();
     let mut warnings = Vec::new();
     let mut seen: BTreeMap<String, String> = BTreeMap::new();
-    let total: usize = axes.iter().map(|(_, v)| v.len()).product();
     for (label, row) in &rows {
         for k in 0..total {
             let mut p = row.clone();

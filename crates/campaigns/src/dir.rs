@@ -31,7 +31,8 @@ pub struct ManifestRun {
     pub domain: [f64; 3],
     /// Rules that chose them.
     pub sizing_rules: [String; 3],
-    /// Contact model and its (stiffness or Young's modulus, restitution, friction).
+    /// Contact model ("linear/viscous_coulomb", "linear/spring" or "hertz_mindlin") and its
+    /// (stiffness or Young's modulus, restitution, friction).
     pub contact: (String, f64, f64, f64),
     /// Seed.
     pub seed: u64,
@@ -99,7 +100,12 @@ fn contact_params(s: &Scene) -> (String, f64, f64, f64) {
     let contact = s.resolve().map_or(s.contact, |r| r.contact);
     match &contact {
         saltus_dem_core::ContactChoice::Linear(m) => (
-            "linear".into(),
+            match m.tangential {
+                saltus_dem_core::contact::Tangential::ViscousCoulomb { .. } => {
+                    "linear/viscous_coulomb".into()
+                }
+                saltus_dem_core::contact::Tangential::Spring { .. } => "linear/spring".into(),
+            },
             m.stiffness.unwrap_or(f64::NAN),
             m.restitution,
             m.friction,

@@ -15,8 +15,9 @@
 //!   rounded up: the depth of a gravity-regime crater of a 2D impact of energy ½ m v↓²
 //!   (lifting ~D² grains by ~D takes ~D³ m g̃ d) at the expected impact speed v↓, times a
 //!   safety factor, plus the layers the transported mass takes out of the bed. This gives
-//!   13 layers on Earth, 26 at s = 5·10⁴ and 37 on Mars, matching the physics notes'
-//!   ≥ 15 (≥ 30 for s ≥ 10⁴) mobile layers (§7.3, §8).
+//!   14 layers on Earth, 27 at s = 5·10⁴ (Ga = 2) and 38 on Mars (at 2 Θt; `saltus sweep
+//!   --dry-run`), near the physics notes' ≥ 15 (≥ 30 for s ≥ 10⁴) mobile layers (§7.3, §8)
+//!   but one to three layers short of them at the first two.
 //! * **H** = bed layers + max(`height_over_hop` [5] × h, `min_height_above_bed` [20 d]),
 //!   rounded up to 5 d, with h the predicted hop height (v_z²)‾_t/g̃ (physics notes §2.5:
 //!   the top at ≥ 5× the hop height).

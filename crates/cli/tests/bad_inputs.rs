@@ -242,8 +242,8 @@ fn run_case(c: &Case, dir: &Path) -> Result<(), String> {
     Ok(())
 }
 
-/// Every case in every folder of the corpus. Campaign files go in `campaigns/` the same way
-/// once `saltus sweep` exists (see the README there).
+/// Every case in every folder of the corpus (scenes, command lines, checkpoints, LAMMPS data,
+/// fit inputs, campaign files); every folder holds cases.
 #[test]
 fn every_bad_input_gives_its_documented_error() {
     let mut cases = Vec::new();
@@ -251,12 +251,18 @@ fn every_bad_input_gives_its_documented_error() {
         if !group.path().is_dir() {
             continue;
         }
+        let before = cases.len();
         for f in std::fs::read_dir(group.path()).unwrap().flatten() {
             let p = f.path();
             if p.extension().is_some_and(|e| e != "md") {
                 cases.push(p);
             }
         }
+        assert!(
+            cases.len() > before,
+            "corpus folder {} holds no case",
+            group.path().display()
+        );
     }
     cases.sort();
     assert!(cases.len() >= 40, "only {} cases", cases.len());

@@ -315,3 +315,62 @@ pub fn project_exchange<D: DragLaw>(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use saltus_drag_laws::Spherical;
+    use saltus_fluid_rans::GridSpec;
+
+    /// The projection hands the fluid exactly what the grains received: Σ_c F_c V_c T equals
+    /// Σ_p m_p Δv_p over the mobile grains (to round-off), for grains anywhere in the column,
+    /// across cell faces, in the stretched part of the grid, cut by the floor, and reaching
+    /// above the top. This is the exchange itself; the raw balance τ_f + τ_g = τ checks the
+    /// time averages built on it.
+    #[test]
+    fn projection_gives_the_fluid_exactly_the_grains_momentum() {
+        let grid = GridSpec {
+            dz: 0.05,
+            uniform_height: 5.0,
+            stretch: 1.1,
+            height: 12.0,
+        }
+        .build()
+        .unwrap();
+        let top = grid.height();
+        let mut g = Grains::default();
+        let mut dv = Vec::new();
+        // heights: cut by the floor, inside the uniform part, on a face, in the stretched
+        // part, sticking out of the top
+        for (k, &z) in [0.2, 1.37, 2.5, 4.98, 7.3, top - 0.1].iter().enumerate() {
+            let d = 0.8 + 0.07 * k as f64;
+            g.push(
+                k as u32,
+                DVec2::new(k as f64, z),
+                DVec2::new(0.3, -0.1),
+                0.0,
+                d,
+                false,
+            );
+            dv.push(DVec2::new(1e-3 * (k as f64 + 1.0), 2e-4));
+        }
+        let u: Vec<f64> = grid.centres().iter().map(|z| 0.5 * z).collect();
+        let law = Spherical::default();
+        let fluid = Fluid {
+            density: 1.0 / 2000.0,
+            viscosity: 2000f64.sqrt() / 10.0,
+        };
+        let (interval, length) = (0.01, 40.0);
+        let mut out = ExchangeBuffers::new(grid.len());
+        project_exchange(&g, &dv, &law, fluid, &u, &grid, interval, length, &mut out);
+        let area = length * SLAB_DEPTH;
+        let fluid_gets: f64 = -(0..grid.len())
+            .map(|c| out.force[c] * area * grid.widths()[c] * interval)
+            .sum::<f64>();
+        let grains_got: f64 = (0..g.len()).map(|i| g.mass[i] * dv[i].x).sum();
+        assert!(
+            (fluid_gets + grains_got).abs() <= 1e-13 * grains_got.abs(),
+            "fluid gets {fluid_gets:e}, grains got {grains_got:e}"
+        );
+    }
+}

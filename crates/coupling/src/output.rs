@@ -107,7 +107,12 @@ pub struct FlightReport {
     /// Fraction of the samples kept with no grain in flight (intermittency).
     pub intermittency: f64,
     /// Mean hop length: distance flown / take-offs over the whole window (d); NaN without
-    /// take-offs.
+    /// take-offs. Both are sampled every `sample_every`, so this is a coarse estimate with
+    /// known biases: only the part of a hop above z_s + [`crate::FLIGHT_HEIGHT`] counts (short
+    /// of the full hop by the legs near the bed), hops that stay below that height or take off
+    /// and land between two samples are missed (longer mean), and v_x Δt between samples
+    /// stands for the path flown. It is meant for the L/3 warning, not as a measurement of
+    /// the hop-length law.
     pub mean_hop_length: f64,
     /// Take-offs counted.
     pub takeoffs: u64,

@@ -843,7 +843,9 @@ pub fn auto_contact(
         ContactChoice::HertzMindlin(mut p) => {
             let r_star: f64 = 0.25;
             let e_star = 15.0 * m * vn * vn / (16.0 * r_star.sqrt() * AUTO_OVERLAP.powf(2.5));
-            // never softer than a floor matching the linear one under a bed's weight
+            // never softer than E = 10 k_min m (a floor, not an equivalence with the linear
+            // one): under the weight of 10 layers (F = 10 m g̃, R* = d/4, ν = 0.3) it gives a
+            // static overlap of 6.7e-3 d, where the linear floor k_min gives 2e-3 d
             let e =
                 (2.0 * (1.0 - p.poisson * p.poisson) * e_star).max(AUTO_MIN_STIFFNESS * m * 10.0);
             p.young = Some(e);

@@ -294,6 +294,36 @@ fn clamped(mut s: Scene) -> Scene {
     s
 }
 
+/// Every field name of the seed scenes (`length`, `stiffness`, ...), at least 3 characters
+/// (so that a match is not an accident of the message's prose).
+fn field_names() -> Vec<String> {
+    let mut names: Vec<String> = seeds()
+        .iter()
+        .flat_map(|t| {
+            fields(t)
+                .into_iter()
+                .map(|f| {
+                    t[f.key..f.value]
+                        .trim_end_matches([':', ' '])
+                        .trim()
+                        .to_string()
+                })
+                .collect::<Vec<_>>()
+        })
+        .filter(|n| n.len() >= 3)
+        .collect();
+    names.sort();
+    names.dedup();
+    names
+}
+
+/// Whether `msg` holds a `line:column` position (digits, ':', digits).
+fn has_position(msg: &str) -> bool {
+    let b = msg.as_bytes();
+    (1..b.len().saturating_sub(1))
+        .any(|i| b[i] == b':' && b[i - 1].is_ascii_digit() && b[i + 1].is_ascii_digit())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
 
@@ -307,10 +337,12 @@ proptest! {
             }
             Err(e) => {
                 let msg = e.to_string();
-                prop_assert!(!msg.is_empty());
+                // an error says where: a line:column position in the text (syntax), or the
+                // name of a scene field (values, missing or unknown fields)
+                let names = field_names();
                 prop_assert!(
-                    msg.contains("scene") || msg.contains('=') || msg.contains("field"),
-                    "uninformative error: {}", msg
+                    has_position(&msg) || names.iter().any(|n| msg.contains(n.as_str())),
+                    "error names neither a position nor a field: {}", msg
                 );
             }
         }
@@ -352,6 +384,17 @@ proptest! {
 /// The field scanner sees the fields of the default scene (the mutations need them).
 #[test]
 fn the_scanner_finds_nested_fields() {
+    let known = field_names();
+    for want in [
+        "length",
+        "stiffness",
+        "restitution",
+        "bed_layers",
+        "fluid_every",
+    ] {
+        assert!(known.iter().any(|n| n == want), "{want} not in {known:?}");
+    }
+    assert!(has_position("1:23: Expected comma") && !has_position("a: b"));
     let fs = fields(DEFAULT_SCENE);
     let names: Vec<&str> = fs
         .iter()

@@ -183,8 +183,9 @@ fn identical_for_any_thread_count() {
 /// History: 0xc843_bf79_2dc0_8bb1 until the neighbour list was rebuilt on true displacements
 /// (the two largest since the last build exceeding the skin) instead of on a bound from the
 /// largest speed (issue 10). The kernels' arithmetic did not change: with the old rebuild
-/// schedule restored, the restructured kernels reproduce 0xc843_bf79_2dc0_8bb1 bit for bit;
-/// the new schedule rebuilds (and re-sorts) at other steps, which reorders the grains and
+/// schedule restored by hand (a one-off local check during that change, not kept in the
+/// suite, so it cannot be re-run from here), the restructured kernels reproduced
+/// 0xc843_bf79_2dc0_8bb1 bit for bit; the new schedule rebuilds (and re-sorts) at other steps, which reorders the grains and
 /// hence the summation order of their forces. Then 0xa331_4ff9_1463_41e9 until each grain got
 /// its own displacement allowance (half the skin; half its gap to the nearest grain for a
 /// grain without pairs), which moved the rebuilds again; the arithmetic of the kernels is

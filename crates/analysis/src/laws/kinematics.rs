@@ -7,6 +7,15 @@
 //! `d_star` is the D* of the run's drag law (√(24 s/Re_c) d⁺, or (Dgeneral) √f_Kn √s d⁺).
 //!
 //! Tags as in the reference notes: [C] from the seed, [R] our reasoning.
+//!
+//! **Known inconsistency.** The product of [`transported_mass`] and [`grain_speed`],
+//! M V = (Θ − Θt)/0.6 · 1.75 s^{1/3} = 2.9 s^{1/3}(Θ − Θt), is 1.7× the seed's own (Q),
+//! 1.7 s^{1/3}(Θ − Θt): c_V comes from the grains of the reconstructed threshold *orbits*,
+//! which fly faster than the mean of all the transported mass (reptating and rolling grains
+//! included), while M = (Θ − Θt)/μ_b counts all of it. For sizing this errs on known sides:
+//! the hop length (from V) is long, so boxes are long enough; the grains in flight (from M,
+//! counted by the runs only above z_s + 1 d) are optimistic, so a run's measured in-flight
+//! count can fall below the campaign's `grains_in_flight` (each run reports it).
 
 use super::{ThresholdLaw, f_s, hop_height_over_d};
 

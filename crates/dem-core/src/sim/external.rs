@@ -43,8 +43,17 @@ pub struct Flow {
 ///   contact force over the step).
 ///
 /// Without a velocity-dependent force this is exactly velocity Verlet; with it, a grain held
-/// by its contacts receives exactly the drag impulse F dt per step, and a settling grain
-/// follows the law's own solution (see `saltus_drag_laws::integrate`).
+/// by a *constant* contact force receives exactly the drag impulse F dt per step, and a
+/// settling grain follows the law's own solution to the accuracy stated in
+/// `saltus_drag_laws::integrate`.
+///
+/// The correction weights the change of the contact force by ½, as velocity Verlet does,
+/// not by the drag-relaxed weight φ₂(−x) = ∫₀¹ e^{−x(1−θ)} θ dθ that a force varying linearly
+/// over the step would get inside the exponential step. The two agree to O(x) (x = dt/τ_p: ~10⁻⁵ in saltation,
+/// where a contact's force changes over ~20 steps), so the extra error is O(x dt Δa_c), the
+/// same order as Verlet's own; for x ≳ 1 a contact whose force changes within one step is
+/// integrated only to first order in that change. The drag impulse handed to the fluid is
+/// the exponential step's, so the exchange stays exact either way.
 pub trait ExternalForce: Sync {
     /// Whether [`ExternalForce::flow`] is called (skip it when false: plain velocity Verlet).
     const DRAG: bool;
