@@ -94,6 +94,19 @@ fn resumed_run_is_bitwise_identical_to_an_uninterrupted_one() {
     assert!(e.to_string().contains("scene"), "{e}");
 }
 
+/// The contact diagnostics are the run's, not the bed preparation's: grains rained onto the
+/// bed while it settled hit the glued layer and overlap more than the run's impacts do, and
+/// used to fill the run maximum (in the contact-law sensitivity runs every run of a campaign
+/// reported the same maximum overlap, from an early step of the settling).
+#[test]
+fn contact_diagnostics_start_with_the_run() {
+    let sim = build(small_saltation(), Path::new("."), Some(1), |_, _| {}).unwrap();
+    let c = sim.report().contact;
+    assert_eq!(c.impacts, 0, "impacts before the run: {c:?}");
+    assert_eq!(c.glued_impacts, 0);
+    assert_eq!(c.run_max_overlap, 0.0);
+}
+
 /// Bitwise identical coupled runs on 1 and 2 threads with enough grains (> 4 chunks of 512)
 /// that the DEM passes, the drag path and the projection actually split across threads
 /// (the resume test above runs below that size and so compares serial with serial).

@@ -372,6 +372,9 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
         if let Some(t) = threads.or_else(|| default_threads(dem.grains().len())) {
             dem = dem.with_threads(t)?;
         }
+        // the contact diagnostics are the run's: the grains raining onto the bed while it
+        // settled (impacts on the glued layer, the largest overlaps) are not part of it
+        dem.reset_contact_stats();
         let mut sim = Self::assemble(scene, resolved, dem, law, closure)?;
         sim.stats.bed_surface = sim.bed_top();
         sim.initial_fluid().map_err(|e| {

@@ -150,6 +150,13 @@ impl<M: ContactModel> Dem<M> {
         &self.stats
     }
 
+    /// Starts the contact diagnostics afresh (e.g. once a bed has been prepared, so that a
+    /// run's maximum overlap and glued-layer impacts are the run's, not the settling's).
+    /// Diagnostics only: the dynamics do not read them.
+    pub fn reset_contact_stats(&mut self) {
+        self.stats = ContactStats::default();
+    }
+
     /// Gravitational potential energy Σ m |g| z for a body acceleration `g` (internal units).
     pub fn potential_energy(&self, g: DVec2) -> f64 {
         let gr = &self.grains;
