@@ -26,6 +26,17 @@
 //! (≥ 3 runs; errors with ≥ 4). The two estimates **disagree** when they differ by more than
 //! [`DISAGREE_SIGMAS`] combined standard errors.
 //!
+//! **Third estimate, and which to trust.** In steady transport eq. (taug) can be read on
+//! either side of the bed surface: τ_g(0) = τ − τ_t, or τ_f(z_s) = τ_t for the fluid shear
+//! stress at the surface. They agree only when the whole column is steady. The column's
+//! momentum adjusts over several H/(κ u*) (~60 √(d/g̃) at s = 2000 with H = 115 d), longer
+//! than the near-bed flow, which follows the grains within a few hop times; a run whose
+//! column still drains or gains momentum carries the difference in τ_g (we measured τ_g in
+//! the bed at 2τ after a 15 √(d/g̃) window, and τ − τ_g(0) < 0), while its τ_f(z_s) stayed
+//! within 20 % of the law. So: runs whose raw balance is off by more than
+//! [`BALANCE_LIMIT`] are left out of the τ_g(0) and Q fits, and τ_t is also reported as the
+//! mean τ_f(z_s) of the transporting runs (docs/paper_subset.md).
+//!
 //! **Regime** (the seed's criterion near the threshold, not at the run's Θ): the hop height
 //! (v_z²)‾/g̃ and the transport-layer thickness z̄ of the used runs, extrapolated linearly in
 //! Θ to the condition's Θ_t (τ fit, else Q fit, else the (Utgeneral) prediction; a single
@@ -49,6 +60,13 @@ use crate::plot::{Figure, Series};
 /// runs report it (`transport_ceased` in `summary.json`, from [`transport_ceased`]) and the
 /// analysis uses theirs.
 pub const CEASED_FRACTION: f64 = 0.05;
+
+/// A run whose raw momentum balance max_z |τ_f + τ_g − τ|/τ exceeds this is not steady: its
+/// fluid column is still gaining or losing momentum, so τ_g(0) = τ − τ_t does not hold (the
+/// missing momentum shows up in τ_g, by up to a factor 2 in short windows) and it is left out
+/// of the τ_g(0) and Q fits. Its τ_f(z_s), set by the near-bed flow that adjusts within a few
+/// hop times, still enters the fluid-stress estimate.
+pub const BALANCE_LIMIT: f64 = 0.2;
 
 /// The tail of the averaging window (fraction of its samples) that [`CEASED_FRACTION`] looks at.
 pub const CEASED_TAIL: f64 = 0.2;
@@ -155,6 +173,15 @@ pub struct RunRecord {
     pub stationary: Option<bool>,
     /// `transport_ceased` as the summary reports it.
     pub ceased_reported: Option<bool>,
+    /// The time-averaged fluid shear stress at the bed surface τ_f(z_s) (ρp g̃ d): the seed's
+    /// eq. (taug) in its fluid form, τ_f(0) = τ_t (`results.tau_f_surface`, or interpolated
+    /// from the run's `fluid.csv` by `saltus analyze`).
+    #[serde(default)]
+    pub tau_f_surface: Option<f64>,
+    /// The raw momentum balance max_z |τ_f + τ_g − τ|/τ over the window
+    /// (`momentum_balance.max_relative_deviation`): how far the column was from steady.
+    #[serde(default)]
+    pub balance: Option<f64>,
 }
 
 fn num(v: &Value, path: &[&str]) -> Option<f64> {
@@ -249,6 +276,8 @@ impl RunRecord {
                 .get("transport_ceased")
                 .or_else(|| v.get("results").and_then(|r| r.get("transport_ceased")))
                 .and_then(Value::as_bool),
+            tau_f_surface: res("tau_f_surface"),
+            balance: num(v, &["momentum_balance", "max_relative_deviation"]),
         })
     }
 
@@ -401,6 +430,11 @@ pub struct ConditionResult {
     pub free_slope: Option<FreeSlope>,
     /// Θ_t from Q(Θ).
     pub q_fit: Option<Threshold>,
+    /// τ_t as the mean fluid shear stress at the bed surface, τ_f(z_s), over the runs with
+    /// transport (standard error of the mean across runs).
+    pub fluid_fit: Option<Threshold>,
+    /// Runs in the fluid-stress estimate.
+    pub fluid_runs: usize,
     /// `Some(true)` when the two estimates disagree beyond their errors.
     pub disagree: Option<bool>,
     /// The (Utgeneral) (16, 1.6) prediction for this D*.
@@ -574,6 +608,7 @@ pub fn analyze(records: &[RunRecord]) -> CampaignAnalysis {
     let mut conditions = Vec::new();
     for (key, runs) in &groups {
         let mut used = Vec::new();
+        let mut fluid = Vec::new();
         let mut ceased = 0;
         for &(i, r) in runs {
             let c = r.ceased();
@@ -586,11 +621,26 @@ pub fn analyze(records: &[RunRecord]) -> CampaignAnalysis {
                 Some("no Q or tau_g(0) in the summary".into())
             } else if r.stationary == Some(false) {
                 Some("never stationary".into())
+            } else if let Some(c) = &c {
+                Some(format!("transport ceased: {c}"))
             } else {
-                c.as_ref().map(|c| format!("transport ceased: {c}"))
+                r.balance.filter(|b| *b > BALANCE_LIMIT).map(|b| {
+                    format!(
+                        "column not steady: raw momentum balance off by {:.0} % (> {:.0} %); tau_g(0) = tau - tau_t needs a steady column (its tau_f(z_s) is kept in the fluid estimate)",
+                        100.0 * b,
+                        100.0 * BALANCE_LIMIT
+                    )
+                })
             };
             if excluded.is_none() {
                 used.push(r);
+            }
+            if r.status == "finished"
+                && c.is_none()
+                && r.stationary != Some(false)
+                && let Some(tf) = r.tau_f_surface
+            {
+                fluid.push(tf);
             }
             verdicts[i] = Some(RunVerdict {
                 id: r.id.clone(),
@@ -605,6 +655,14 @@ pub fn analyze(records: &[RunRecord]) -> CampaignAnalysis {
         }
         let r0 = runs[0].1;
         let (tau_fit, free_slope, q_fit) = fit_condition(&used);
+        let fluid_fit = (!fluid.is_empty()).then(|| {
+            let n = fluid.len() as f64;
+            let m = fluid.iter().sum::<f64>() / n;
+            let err = (fluid.len() > 1).then(|| {
+                (fluid.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt()
+            });
+            Threshold::of(m, err, r0.s, r0.d_plus)
+        });
         let disagree = match (tau_fit, q_fit) {
             (Some(a), Some(b)) => match (a.theta_t_err, b.theta_t_err) {
                 (Some(ea), Some(eb)) => Some(
@@ -650,6 +708,8 @@ pub fn analyze(records: &[RunRecord]) -> CampaignAnalysis {
             tau_fit,
             free_slope,
             q_fit,
+            fluid_fit,
+            fluid_runs: fluid.len(),
             disagree,
             predicted,
             hop_height_t: hop_t,
@@ -703,7 +763,7 @@ impl CampaignAnalysis {
     /// `thresholds.csv`: one line per condition (units in the header).
     pub fn thresholds_csv(&self) -> String {
         let mut t = String::from(
-            "condition,s,Ga,Kn,drag,d_plus,D_star,runs,used,ceased,tau_t [rho_p g~ d],tau_t_err [rho_p g~ d],u*t+_tau [(g~ nu)^(1/3)],u*t+_tau_err,free_slope,free_slope_err,tau_t_free [rho_p g~ d],tau_t_free_err,Theta_t_Q,Theta_t_Q_err,u*t+_Q [(g~ nu)^(1/3)],u*t+_Q_err,disagree,Theta_t_predicted,u*t+_predicted,hop_height_t [d],z_bar_t [d],regime\n",
+            "condition,s,Ga,Kn,drag,d_plus,D_star,runs,used,ceased,tau_t [rho_p g~ d],tau_t_err [rho_p g~ d],u*t+_tau [(g~ nu)^(1/3)],u*t+_tau_err,free_slope,free_slope_err,tau_t_free [rho_p g~ d],tau_t_free_err,Theta_t_Q,Theta_t_Q_err,u*t+_Q [(g~ nu)^(1/3)],u*t+_Q_err,tau_t_fluid [rho_p g~ d],tau_t_fluid_err,u*t+_fluid [(g~ nu)^(1/3)],u*t+_fluid_err,fluid_runs,disagree,Theta_t_predicted,u*t+_predicted,hop_height_t [d],z_bar_t [d],regime\n",
         );
         for c in &self.conditions {
             let tf = c.tau_fit;
@@ -711,7 +771,7 @@ impl CampaignAnalysis {
             let fs = c.free_slope;
             let _ = writeln!(
                 t,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 csv_field(&c.key),
                 c.s,
                 c.ga,
@@ -734,6 +794,11 @@ impl CampaignAnalysis {
                 o(qf.and_then(|t| t.theta_t_err)),
                 o(qf.and_then(|t| t.ustar_t_plus)),
                 o(qf.and_then(|t| t.ustar_t_plus_err)),
+                o(c.fluid_fit.map(|t| t.theta_t)),
+                o(c.fluid_fit.and_then(|t| t.theta_t_err)),
+                o(c.fluid_fit.and_then(|t| t.ustar_t_plus)),
+                o(c.fluid_fit.and_then(|t| t.ustar_t_plus_err)),
+                c.fluid_runs,
                 c.disagree
                     .map_or(String::new(), |d| if d { "yes" } else { "no" }.into()),
                 c.predicted.theta_t,
@@ -763,6 +828,9 @@ impl CampaignAnalysis {
                         "threshold": thr_json(&Some(f.threshold)),
                     })),
                     "Q_fit": thr_json(&c.q_fit),
+                    "fluid_stress_at_surface": thr_json(&c.fluid_fit),
+                    "fluid_runs": c.fluid_runs,
+                    "fluid_definition": "tau_t = mean over the transporting runs of the time-averaged fluid shear stress at the bed surface tau_f(z_s) (eq. (taug) as tau_f(0) = tau_t); error: standard error of the mean across runs",
                     "disagree": c.disagree,
                     "disagree_definition": format!("|Theta_t(tau) - Theta_t(Q)| > {DISAGREE_SIGMAS} x combined standard error"),
                     "predicted_Utgeneral_16_1.6": thr_json(&Some(c.predicted)),
@@ -895,6 +963,7 @@ impl CampaignAnalysis {
         };
         let (tp, te) = pts(|c| c.tau_fit);
         let (qp, qe) = pts(|c| c.q_fit);
+        let (fp, fe) = pts(|c| c.fluid_fit);
         let mut s = vec![
             Series {
                 label: "tau_g(0) = tau - tau_t (slope 1)".into(),
@@ -910,6 +979,14 @@ impl CampaignAnalysis {
                 y_errors: qe,
                 markers: true,
                 color: Some(1),
+                ..Default::default()
+            },
+            Series {
+                label: "fluid stress at the bed surface tau_f(z_s)".into(),
+                points: fp,
+                y_errors: fe,
+                markers: true,
+                color: Some(4),
                 ..Default::default()
             },
         ];
@@ -1053,14 +1130,16 @@ impl CampaignAnalysis {
         ));
         // drag experiments: u*t+ against the D* of each law
         type PointsWithErrors = (Vec<(f64, f64)>, Vec<f64>);
-        let mut by_drag: BTreeMap<&str, PointsWithErrors> = BTreeMap::new();
+        let mut by_drag: BTreeMap<String, PointsWithErrors> = BTreeMap::new();
         for c in &self.conditions {
-            if let Some(t) = c.tau_fit
-                && let Some(u) = t.ustar_t_plus
-            {
-                let e = by_drag.entry(c.drag.as_str()).or_default();
-                e.0.push((c.d_star, u));
-                e.1.push(t.ustar_t_plus_err.unwrap_or(f64::NAN));
+            for (which, t) in [("tau_g(0) fit", c.tau_fit), ("tau_f(z_s)", c.fluid_fit)] {
+                if let Some(t) = t
+                    && let Some(u) = t.ustar_t_plus
+                {
+                    let e = by_drag.entry(format!("{} ({which})", c.drag)).or_default();
+                    e.0.push((c.d_star, u));
+                    e.1.push(t.ustar_t_plus_err.unwrap_or(f64::NAN));
+                }
             }
         }
         let mut ds: Vec<Series> = by_drag
@@ -1081,7 +1160,7 @@ impl CampaignAnalysis {
             Figure {
                 title: "drag-law experiments: threshold against the law's D*".into(),
                 x_label: "D* = sqrt(24 s/Re_c) d+ [1]".into(),
-                y_label: "u*t+ (tau fit) [1]".into(),
+                y_label: "u*t+ [1]".into(),
                 log_x: true,
                 log_y: true,
                 series: ds,

@@ -57,6 +57,8 @@ fn runs(s: f64, ga: f64, tt: f64, sigma: f64, h0: f64) -> Vec<RunRecord> {
                 averaged: Some(300.0),
                 stationary: None,
                 ceased_reported: None,
+                tau_f_surface: None,
+                balance: None,
             }
         })
         .collect()
@@ -87,6 +89,41 @@ fn both_estimates_recover_a_known_threshold() {
     assert!((c.hop_height_t.unwrap() - 20.0).abs() < 100.0 * 3.0 * e);
     assert_eq!(c.regime, "saltation");
     assert_eq!(c.used, 5);
+}
+
+/// A run whose column is not steady (raw balance off by more than `BALANCE_LIMIT`) leaves the
+/// τ_g(0) and Q fits, but its τ_f(z_s) enters the fluid estimate, which is the mean of the
+/// transporting runs' τ_f(z_s) with the standard error of the mean.
+#[test]
+fn unsteady_runs_leave_the_tau_fit_and_the_fluid_estimate_is_the_mean() {
+    use saltus_analysis::campaign::BALANCE_LIMIT;
+    let tt = 0.0033;
+    let mut recs = runs(2000.0, 10.0, tt, 1e-4, 20.0);
+    let tf = [0.0031, 0.0035, 0.0034, 0.0032, 0.0033];
+    for (r, t) in recs.iter_mut().zip(tf) {
+        r.tau_f_surface = Some(t);
+        r.balance = Some(0.05);
+    }
+    // the first run: its column still drains momentum, tau_g(0) far off
+    recs[0].balance = Some(2.0 * BALANCE_LIMIT);
+    recs[0].tau_g0 = Some(ValueErr {
+        value: recs[0].theta * 1.5,
+        error: Some(1e-4),
+    });
+    let a = analyze(&recs);
+    let c = &a.conditions[0];
+    assert_eq!(c.used, 4);
+    assert!(a.runs[0].excluded.as_ref().unwrap().contains("not steady"));
+    let t = c.tau_fit.unwrap();
+    assert!(
+        (t.theta_t - tt).abs() < 3.0 * t.theta_t_err.unwrap(),
+        "{t:?}"
+    );
+    let f = c.fluid_fit.unwrap();
+    assert_eq!(c.fluid_runs, 5);
+    let mean = tf.iter().sum::<f64>() / 5.0;
+    let sem = (tf.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / 4.0 / 5.0).sqrt();
+    assert!((f.theta_t - mean).abs() < 1e-15 && (f.theta_t_err.unwrap() - sem).abs() < 1e-15);
 }
 
 #[test]

@@ -51,9 +51,37 @@ pub fn records_of(dir: &Path) -> Result<(Vec<RunRecord>, usize)> {
         };
         let v: serde_json::Value =
             serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))?;
-        out.push(RunRecord::from_summary(&id, &v).with_context(|| format!("in {}", p.display()))?);
+        let mut rec =
+            RunRecord::from_summary(&id, &v).with_context(|| format!("in {}", p.display()))?;
+        if rec.tau_f_surface.is_none() {
+            // summaries written before `results.tau_f_surface` existed: read it from fluid.csv
+            let zs = v["results"]["bed_surface"]["value"].as_f64();
+            let fluid = dir.join("runs").join(&id).join("fluid.csv");
+            rec.tau_f_surface = zs.and_then(|zs| tau_f_at(&fluid, zs));
+        }
+        out.push(rec);
     }
     Ok((out, missing))
+}
+
+/// The time-averaged fluid shear stress at height `z` (d), linearly interpolated between the
+/// faces of a run's `fluid.csv` (columns `z_face [d]`, `tau_f [rho_p g~ d]`); `None` when the
+/// file is missing or malformed.
+fn tau_f_at(fluid_csv: &Path, z: f64) -> Option<f64> {
+    let text = std::fs::read_to_string(fluid_csv).ok()?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next()?.split(',').collect();
+    let iz = header.iter().position(|h| h.starts_with("z_face"))?;
+    let it = header.iter().position(|h| h.starts_with("tau_f"))?;
+    let pts: Vec<(f64, f64)> = lines
+        .filter_map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            Some((c.get(iz)?.parse().ok()?, c.get(it)?.parse().ok()?))
+        })
+        .collect();
+    let k = pts.windows(2).position(|w| w[0].0 <= z && z <= w[1].0)?;
+    let ((z0, t0), (z1, t1)) = (pts[k], pts[k + 1]);
+    Some(t0 + (t1 - t0) * (z - z0) / (z1 - z0))
 }
 
 /// Runs `saltus analyze`.
@@ -144,6 +172,18 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
             } else {
                 ""
             }
+        );
+        crate::outln!(
+            "    tau_t from the fluid stress at the bed surface tau_f(z_s), {} runs: {}   (u*t+ {})",
+            c.fluid_runs,
+            f(
+                c.fluid_fit.map(|t| t.theta_t),
+                c.fluid_fit.and_then(|t| t.theta_t_err)
+            ),
+            f(
+                c.fluid_fit.and_then(|t| t.ustar_t_plus),
+                c.fluid_fit.and_then(|t| t.ustar_t_plus_err)
+            ),
         );
         crate::outln!(
             "    predicted (Utgeneral) (16, 1.6): Theta_t = {:.4e} (u*t+ {}); regime {} ({})",

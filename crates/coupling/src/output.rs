@@ -374,8 +374,22 @@ pub fn summary(r: &RunReport, stop: &StopReason, prov: &Provenance) -> Value {
         .map_or((last.q.1, last.tau_g0.1, last.m0.1), |st| {
             (st.q.1, st.tau_g0.1, st.m0.1)
         });
+    // the time-averaged fluid shear stress at the bed surface (eq. (taug) as τ_f(0) = τ_t)
+    let tau_f_surface = |zs: f64| -> f64 {
+        r.fluid.as_ref().map_or(f64::NAN, |f| {
+            let z = &f.z_faces;
+            match z.windows(2).position(|w| w[0] <= zs && zs <= w[1]) {
+                Some(k) => {
+                    let a = (zs - z[k]) / (z[k + 1] - z[k]);
+                    f.tau_f[k] + a * (f.tau_f[k + 1] - f.tau_f[k])
+                }
+                None => f64::NAN,
+            }
+        })
+    };
     let results = r.quantities.map(|t| {
         json!({
+            "tau_f_surface": q(tau_f_surface(t.bed_surface), "rho_p g~ d (time-averaged fluid shear stress at the bed surface)"),
             "bed_surface": q(t.bed_surface, "d (height above the bottom wall)"),
             "Q": qe(t.q, eq, "rho_p d sqrt(g~ d)"),
             "Q_plus": qe(plus.mass_flux(t.q), plus.mass_flux(eq), "rho_p nu"),
