@@ -35,7 +35,14 @@
 //! the bed at 2τ after a 15 √(d/g̃) window, and τ − τ_g(0) < 0), while its τ_f(z_s) stayed
 //! within 20 % of the law. So: runs whose raw balance is off by more than
 //! [`BALANCE_LIMIT`] are left out of the τ_g(0) and Q fits, and τ_t is also reported as the
-//! mean τ_f(z_s) of the transporting runs (docs/paper_subset.md).
+//! mean τ_f(z_s) of the transporting runs (docs/paper_subset.md). The mean assumes, as
+//! eq. (taug) does, that τ_f(z_s) does not depend on Θ; where it does (it rose by 21 % from
+//! Θ = 0.1 to 0.2 in subaqueous bedload, docs/sensitivity.md) the trend enters the error bar
+//! as scatter, and runs.csv lists every run's value to see it. In a steady column it is the
+//! slope-1 estimate read on the other side of z_s, not an independent measurement; it differs
+//! from it by what the column has not yet settled. The balance screen uses the maximum over
+//! all heights, so it is dominated by the slow upper column: it is meant to catch exactly
+//! that.
 //!
 //! **Regime** (the seed's criterion near the threshold, not at the run's Θ): the hop height
 //! (v_z²)‾/g̃ and the transport-layer thickness z̄ of the used runs, extrapolated linearly in
@@ -182,6 +189,15 @@ pub struct RunRecord {
     /// (`momentum_balance.max_relative_deviation`): how far the column was from steady.
     #[serde(default)]
     pub balance: Option<f64>,
+    /// Detected start of stationarity of Q (`equilibration.t_stationary`, √(d/g̃)).
+    #[serde(default)]
+    pub t_stationary: Option<f64>,
+    /// Averaging time kept after it (`equilibration.averaged_kept`, √(d/g̃)).
+    #[serde(default)]
+    pub averaged_kept: Option<f64>,
+    /// Wall-clock time of the run (`time.wall`, s).
+    #[serde(default)]
+    pub wall: Option<f64>,
 }
 
 fn num(v: &Value, path: &[&str]) -> Option<f64> {
@@ -278,6 +294,9 @@ impl RunRecord {
                 .and_then(Value::as_bool),
             tau_f_surface: res("tau_f_surface"),
             balance: num(v, &["momentum_balance", "max_relative_deviation"]),
+            t_stationary: num(v, &["equilibration", "t_stationary", "value"]),
+            averaged_kept: num(v, &["equilibration", "averaged_kept", "value"]),
+            wall: num(v, &["time", "wall", "value"]),
         })
     }
 
@@ -636,6 +655,7 @@ pub fn analyze(records: &[RunRecord]) -> CampaignAnalysis {
                 used.push(r);
             }
             if r.status == "finished"
+                && r.q.is_some()
                 && c.is_none()
                 && r.stationary != Some(false)
                 && let Some(tf) = r.tau_f_surface
@@ -846,12 +866,12 @@ impl CampaignAnalysis {
     /// `runs.csv`: one line per run with its verdict.
     pub fn runs_csv(&self, records: &[RunRecord]) -> String {
         let mut t = String::from(
-            "id,condition,s,Ga,Theta,D_star,status,stationary,Q [rho_p d sqrt(g~ d)],Q_err,tau_g0 [rho_p g~ d],tau_g0_err,hop_height [d],z_bar [d],regime_at_Theta,ceased,used,excluded\n",
+            "id,condition,s,Ga,Theta,D_star,status,stationary,Q [rho_p d sqrt(g~ d)],Q_err,tau_g0 [rho_p g~ d],tau_g0_err,hop_height [d],z_bar [d],tau_f_surface [rho_p g~ d],raw_balance [1],t_stationary [sqrt(d/g~)],averaged_kept [sqrt(d/g~)],wall [s],regime_at_Theta,ceased,used,excluded\n",
         );
         for (v, r) in self.runs.iter().zip(records) {
             let _ = writeln!(
                 t,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 r.id,
                 csv_field(&v.condition),
                 r.s,
@@ -866,6 +886,11 @@ impl CampaignAnalysis {
                 o(r.tau_g0.and_then(|q| q.error)),
                 o(r.hop_height),
                 o(r.z_bar),
+                o(r.tau_f_surface),
+                o(r.balance),
+                o(r.t_stationary),
+                o(r.averaged_kept),
+                o(r.wall),
                 v.regime.clone().unwrap_or_default(),
                 csv_field(v.ceased.as_deref().unwrap_or("")),
                 v.used,

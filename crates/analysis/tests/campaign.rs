@@ -59,6 +59,9 @@ fn runs(s: f64, ga: f64, tt: f64, sigma: f64, h0: f64) -> Vec<RunRecord> {
                 ceased_reported: None,
                 tau_f_surface: None,
                 balance: None,
+                t_stationary: None,
+                averaged_kept: None,
+                wall: None,
             }
         })
         .collect()

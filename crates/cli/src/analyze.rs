@@ -198,3 +198,31 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::tau_f_at;
+
+    /// Linear interpolation between faces, a height on a face, and heights outside the grid
+    /// or a file without the columns (None).
+    #[test]
+    fn fluid_stress_is_read_at_the_bed_surface() {
+        let dir = std::env::temp_dir().join(format!("saltus-tau-f-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("fluid.csv");
+        std::fs::write(
+            &f,
+            "z_face [d],tau_f [rho_p g~ d],tau_g_exchange [rho_p g~ d]\n0,0,0.01\n1,0.002,0.008\n3,0.006,0.004\n",
+        )
+        .unwrap();
+        assert!((tau_f_at(&f, 2.0).unwrap() - 0.004).abs() < 1e-15);
+        assert_eq!(tau_f_at(&f, 1.0), Some(0.002));
+        assert_eq!(tau_f_at(&f, 3.5), None);
+        assert_eq!(tau_f_at(&f, -0.1), None);
+        let g = dir.join("other.csv");
+        std::fs::write(&g, "a,b\n0,1\n1,2\n").unwrap();
+        assert_eq!(tau_f_at(&g, 0.5), None);
+        assert_eq!(tau_f_at(&dir.join("missing.csv"), 0.5), None);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

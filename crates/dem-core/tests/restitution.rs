@@ -183,3 +183,42 @@ fn restitution_relations() {
     assert!((hertz_collision(0.0).0 - 1.0).abs() < 1e-6);
     let _ = Gravity::default();
 }
+
+/// A contact episode open when the diagnostics are reset is not counted as an impact when it
+/// ends (its approach speed belonged to the time before the reset), while the same collision
+/// without a reset is one impact at its approach speed.
+#[test]
+fn an_episode_open_at_a_reset_is_not_an_impact() {
+    let model = || {
+        LinearSpringDashpot {
+            restitution: 0.9,
+            stiffness: Some(1e5),
+            ..Default::default()
+        }
+        .model()
+        .unwrap()
+    };
+    let v = 2.0;
+    for reset in [false, true] {
+        let mut dem = pair_dem(model(), 1.0, 1.0, v, 50.0);
+        // step into the contact, then (maybe) reset in the middle of it
+        let mut steps = 0;
+        while dem.diagnostics().contacts == 0 {
+            dem.run(1, &NO_GRAVITY).unwrap();
+            steps += 1;
+            assert!(steps < 100_000, "no contact");
+        }
+        dem.run(5, &NO_GRAVITY).unwrap();
+        if reset {
+            dem.reset_contact_stats();
+        }
+        run_until_separated(&mut dem, 1_000_000);
+        let s = dem.contact_stats();
+        if reset {
+            assert_eq!(s.impacts, 0, "{s:?}");
+        } else {
+            assert_eq!(s.impacts, 1, "{s:?}");
+            assert!((s.max_impact_speed - v).abs() < 0.05 * v, "{s:?}");
+        }
+    }
+}

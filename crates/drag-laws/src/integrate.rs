@@ -108,8 +108,8 @@ fn e12_series(x: f64) -> (f64, f64) {
 
 /// e₁(x), e₂(x) for any x ≥ 0, accurate to a few ulps: the alternating series below x = 1
 /// (terms fall as x^k/(k+2)!: 18 terms leave < 10⁻¹⁷ relative, and no cancellation between
-/// e^{−x} − 1 and x), closed forms above (where the cancellation in e^{−x} − 1 + x costs at
-/// most a few ulps of φ₂ ≥ 1/e).
+/// e^{−x} − 1 and x), closed forms above (where |e^{−x} − 1| < 1 ≤ x bounds the cancellation
+/// in e^{−x} − 1 + x to a few ulps).
 fn e12(x: f64) -> (f64, f64) {
     if x < 1.0 {
         let mut e1 = 0.0;

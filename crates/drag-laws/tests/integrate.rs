@@ -131,10 +131,12 @@ fn laws() -> Vec<(&'static str, PaperForm)> {
 
 /// Settling from rest under g̃ = 1 with dt = x τ_p, τ_p = w_s/g̃ the response time at the
 /// terminal speed: velocity and distance fallen at every step over the first 10 τ_p (at least
-/// 6 steps) within 1e-3 of the exact solution, relative to the exact value at that time, and
+/// 6 steps) within 1e-7 of the exact solution, relative to the exact value at that time, and
 /// the terminal speed after 40 τ_p within 1e-9 of the law's closed form.
 fn check_settling(s: f64, ga: f64) {
-    check_settling_at(s, ga, &[0.01, 0.1, 1.0, 10.0], 1e-3);
+    // the issue asks for 1e-3; the adaptive path (tolerance 1e-8) measures <= 4e-9 here, so
+    // the bound is set at 1e-7 to catch a regression long before it reaches the physics
+    check_settling_at(s, ga, &[0.01, 0.1, 1.0, 10.0], 1e-7);
 }
 
 /// [`check_settling`] at the given dt/τ_p with the given tolerance on w(t) and z(t).

@@ -153,8 +153,19 @@ impl<M: ContactModel> Dem<M> {
     /// Starts the contact diagnostics afresh (e.g. once a bed has been prepared, so that a
     /// run's maximum overlap and glued-layer impacts are the run's, not the settling's).
     /// Diagnostics only: the dynamics do not read them.
+    ///
+    /// Contact episodes open at the reset stay open (their pairs still touch) but lose their
+    /// approach speed and peak, so that when they end they are not counted as impacts with
+    /// the settling's numbers (a grain launched off the grain it landed on while the bed
+    /// settled would otherwise be one).
     pub fn reset_contact_stats(&mut self) {
         self.stats = ContactStats::default();
+        for (p, a) in self.list.peak.iter_mut().zip(self.list.approach.iter_mut()) {
+            if *p > 0.0 {
+                *p = f32::MIN_POSITIVE;
+                *a = 0.0;
+            }
+        }
     }
 
     /// Gravitational potential energy Σ m |g| z for a body acceleration `g` (internal units).
