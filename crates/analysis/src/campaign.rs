@@ -449,8 +449,8 @@ pub struct ConditionResult {
     pub free_slope: Option<FreeSlope>,
     /// Θ_t from Q(Θ).
     pub q_fit: Option<Threshold>,
-    /// τ_t as the mean fluid shear stress at the bed surface, τ_f(z_s), over the runs with
-    /// transport (standard error of the mean across runs).
+    /// τ_t as the mean fluid shear stress at the bed surface, τ_f(z_s), over the finished runs
+    /// with transport, stationary in Q or not (standard error of the mean across runs).
     pub fluid_fit: Option<Threshold>,
     /// Runs in the fluid-stress estimate.
     pub fluid_runs: usize,
@@ -654,10 +654,13 @@ pub fn analyze(records: &[RunRecord]) -> CampaignAnalysis {
             if excluded.is_none() {
                 used.push(r);
             }
+            // not screened on the stationarity of Q: τ_f(z_s) follows the near-bed flow,
+            // which stays at the threshold while Q still relaxes (docs/paper_subset.md: at
+            // s = 200 the runs flagged never stationary gave 0.0106 and 0.0106, the
+            // stationary ones 0.0104 and 0.0098)
             if r.status == "finished"
                 && r.q.is_some()
                 && c.is_none()
-                && r.stationary != Some(false)
                 && let Some(tf) = r.tau_f_surface
             {
                 fluid.push(tf);
@@ -850,7 +853,7 @@ impl CampaignAnalysis {
                     "Q_fit": thr_json(&c.q_fit),
                     "fluid_stress_at_surface": thr_json(&c.fluid_fit),
                     "fluid_runs": c.fluid_runs,
-                    "fluid_definition": "tau_t = mean over the transporting runs of the time-averaged fluid shear stress at the bed surface tau_f(z_s) (eq. (taug) as tau_f(0) = tau_t); error: standard error of the mean across runs",
+                    "fluid_definition": "tau_t = mean over the finished runs with transport (stationary in Q or not) of the time-averaged fluid shear stress at the bed surface tau_f(z_s) (eq. (taug) as tau_f(0) = tau_t); error: standard error of the mean across runs",
                     "disagree": c.disagree,
                     "disagree_definition": format!("|Theta_t(tau) - Theta_t(Q)| > {DISAGREE_SIGMAS} x combined standard error"),
                     "predicted_Utgeneral_16_1.6": thr_json(&Some(c.predicted)),

@@ -12,6 +12,34 @@ fn data() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/campaign")
 }
 
+/// The shipped campaign's committed records (`docs/paper_subset/records.json`, exported from
+/// the run summaries of `campaigns/paper_subset.ron`) reproduce its committed tables exactly
+/// (docs/paper_subset.md).
+#[test]
+fn analyze_reproduces_the_paper_subset_tables() {
+    let docs = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../docs/paper_subset");
+    let out = std::env::temp_dir().join(format!("saltus-analyze-paper-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let records = docs.join("records.json");
+    let (code, o, e) = saltus(&[
+        "analyze",
+        records.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--no-figures",
+    ]);
+    assert_eq!(code, 0, "{o}{e}");
+    for f in ["thresholds.csv", "thresholds.json", "runs.csv", "runs.json"] {
+        let want = std::fs::read_to_string(docs.join("analysis").join(f)).unwrap();
+        let got = std::fs::read_to_string(out.join(f)).unwrap();
+        assert!(
+            got == want,
+            "docs/paper_subset/analysis/{f} differs:\n{got}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
 #[test]
 fn analyze_reproduces_the_committed_tables() {
     let out = std::env::temp_dir().join(format!("saltus-analyze-golden-{}", std::process::id()));
