@@ -4,7 +4,7 @@
 
 mod common;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use common::saltus;
 
@@ -12,15 +12,12 @@ fn data() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/campaign")
 }
 
-/// The shipped campaign's committed records (`docs/paper_subset/records.json`, exported from
-/// the run summaries of `campaigns/paper_subset.ron`) reproduce its committed tables exactly
-/// (docs/paper_subset.md).
-#[test]
-fn analyze_reproduces_the_paper_subset_tables() {
-    let docs = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../docs/paper_subset");
-    let out = std::env::temp_dir().join(format!("saltus-analyze-paper-{}", std::process::id()));
+/// Runs `saltus analyze RECORDS --no-figures` into a scratch directory and requires the
+/// tables to equal the committed ones in `dir/analysis` byte for byte.
+fn reanalysis_matches(dir: &Path, scratch: &str) {
+    let out = std::env::temp_dir().join(format!("saltus-analyze-{scratch}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let records = docs.join("records.json");
+    let records = dir.join("records.json");
     let (code, o, e) = saltus(&[
         "analyze",
         records.to_str().unwrap(),
@@ -30,35 +27,31 @@ fn analyze_reproduces_the_paper_subset_tables() {
     ]);
     assert_eq!(code, 0, "{o}{e}");
     for f in ["thresholds.csv", "thresholds.json", "runs.csv", "runs.json"] {
-        let want = std::fs::read_to_string(docs.join("analysis").join(f)).unwrap();
+        let want = std::fs::read_to_string(dir.join("analysis").join(f)).unwrap();
         let got = std::fs::read_to_string(out.join(f)).unwrap();
         assert!(
             got == want,
-            "docs/paper_subset/analysis/{f} differs:\n{got}"
+            "{} differs from the committed table:\n{got}",
+            dir.join("analysis").join(f).display()
         );
     }
     let _ = std::fs::remove_dir_all(&out);
 }
 
+/// The shipped campaign's committed records (`docs/paper_subset/records.json`, exported from
+/// the run summaries of `campaigns/paper_subset.ron`) reproduce its committed tables exactly
+/// (docs/paper_subset.md).
+#[test]
+fn analyze_reproduces_the_paper_subset_tables() {
+    reanalysis_matches(
+        &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../docs/paper_subset"),
+        "paper",
+    );
+}
+
 #[test]
 fn analyze_reproduces_the_committed_tables() {
-    let out = std::env::temp_dir().join(format!("saltus-analyze-golden-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let records = data().join("records.json");
-    let (code, o, e) = saltus(&[
-        "analyze",
-        records.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--no-figures",
-    ]);
-    assert_eq!(code, 0, "{o}{e}");
-    for f in ["thresholds.csv", "thresholds.json", "runs.csv", "runs.json"] {
-        let want = std::fs::read_to_string(data().join("analysis").join(f)).unwrap();
-        let got = std::fs::read_to_string(out.join(f)).unwrap();
-        assert!(got == want, "{f} differs from the committed table:\n{got}");
-    }
-    let _ = std::fs::remove_dir_all(&out);
+    reanalysis_matches(&data(), "golden");
 }
 
 /// The committed tables against the generating values: Θt = 0.0036 (s = 2000, Ga = 10,
