@@ -1,7 +1,8 @@
 //! Fluid forces on grains and the grain → fluid momentum exchange.
 
 use saltus_dem_core::{DVec2, ExternalForce, Flow, GrainRef, Grains};
-use saltus_drag_laws::{DragLaw, Fluid, Grain, GrainConstants, drag_step_in_profile};
+use saltus_drag_laws::integrate::{BLOCK, Lanes, drag_steps_fast};
+use saltus_drag_laws::{DragLaw, DragStep, Fluid, Grain, GrainConstants, drag_step_in_profile};
 use saltus_fluid_rans::Grid;
 
 /// Out-of-plane depth W of the quasi-2D slab used for concentrations and stresses: one
@@ -148,6 +149,42 @@ impl<D: DragLaw> ExternalForce for FluidForce<'_, D> {
         Flow {
             dv: s.dv,
             dv_mean: s.dv_mean,
+        }
+    }
+
+    /// The block in lanes ([`drag_steps_fast`]): the fluid velocities looked up per grain,
+    /// then the fast path of all grains at once; a grain whose step is stiff
+    /// (x ≥ `FAST_PATH_X`) is redone by [`FluidForce::flow`]. Bitwise what `flow` gives.
+    #[inline]
+    fn flow_block(&self, grains: &[GrainRef], a: &[DVec2], dt: f64, out: &mut [Flow]) {
+        let mut lanes = Lanes::default();
+        let mut steps = [DragStep::default(); BLOCK];
+        let mut fast = [false; BLOCK];
+        let n = grains.len().min(a.len()).min(out.len());
+        let mut lo = 0;
+        while lo < n {
+            let m = BLOCK.min(n - lo);
+            for k in 0..m {
+                let g = &grains[lo + k];
+                lanes.u_mid[k] = self.table.at(g.pos.y + 0.5 * dt * g.vel.y);
+                lanes.vx[k] = g.vel.x;
+                lanes.vz[k] = g.vel.y;
+                lanes.ax[k] = a[lo + k].x;
+                lanes.az[k] = a[lo + k].y;
+                lanes.c[k] = GrainConstants(g.ext);
+            }
+            drag_steps_fast(self.law, &lanes, m, dt, &mut steps, &mut fast);
+            for k in 0..m {
+                out[lo + k] = if fast[k] {
+                    Flow {
+                        dv: steps[k].dv,
+                        dv_mean: steps[k].dv_mean,
+                    }
+                } else {
+                    self.flow(grains[lo + k], a[lo + k], dt)
+                };
+            }
+            lo += m;
         }
     }
 }
@@ -322,6 +359,86 @@ mod tests {
     use saltus_drag_laws::Spherical;
     use saltus_fluid_rans::GridSpec;
 
+    /// A column with uniform cells to z = 5 and stretched cells to z = 12.
+    fn test_grid() -> Grid {
+        GridSpec {
+            dz: 0.05,
+            uniform_height: 5.0,
+            stretch: 1.1,
+            height: 12.0,
+        }
+        .build()
+        .unwrap()
+    }
+
+    fn block_matches_single<D: DragLaw>(
+        law: &D,
+        cases: &[(f64, f64, f64, f64, f64, f64, f64)],
+        dt: f64,
+    ) {
+        let grid = test_grid();
+        let u: Vec<f64> = grid.centres().iter().map(|z| 3.0 * z.ln_1p()).collect();
+        let table = VelocityTable::new(&grid, &u);
+        let fluid = Fluid {
+            density: 1.0 / 2000.0,
+            viscosity: 2000f64.sqrt() / 10.0,
+        };
+        let force = FluidForce { law, table: &table };
+        let grains: Vec<GrainRef> = cases
+            .iter()
+            .enumerate()
+            .map(|(k, &(z, vx, vz, d, ..))| GrainRef {
+                index: k,
+                pos: DVec2::new(0.0, z),
+                vel: DVec2::new(vx, vz),
+                radius: 0.5 * d,
+                ext: drag_constants(law, fluid, 0.5 * d),
+            })
+            .collect();
+        let acc: Vec<DVec2> = cases.iter().map(|c| DVec2::new(c.4, c.5)).collect();
+        let mut out = vec![Flow::default(); grains.len()];
+        force.flow_block(&grains, &acc, dt, &mut out);
+        for k in 0..grains.len() {
+            let one = force.flow(grains[k], acc[k], dt);
+            let bits = |f: &Flow| [f.dv.x, f.dv.y, f.dv_mean.x, f.dv_mean.y].map(f64::to_bits);
+            assert_eq!(
+                bits(&out[k]),
+                bits(&one),
+                "grain {k} of {}: {:?}",
+                grains.len(),
+                cases[k]
+            );
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        /// The block evaluation in lanes returns bitwise what the per-grain `flow` returns,
+        /// for every law, block length (across the lane width), height (inside the uniform
+        /// cells, in the stretched part, above the top), velocity (at rest relative to the
+        /// fluid included) and step (fast path and stiff adaptive path mixed in one block).
+        #[test]
+        fn flow_block_is_bitwise_flow(
+            cases in proptest::collection::vec(
+                (-0.5f64..13.0, -5.0f64..15.0, -5.0f64..5.0, 0.8f64..1.2, -400.0f64..400.0, -400.0f64..400.0, 0.0f64..1.0),
+                1..80,
+            ),
+            dt_exp in -6.0f64..0.0,
+        ) {
+            let dt = 10f64.powf(dt_exp);
+            // some grains exactly at rest relative to the fluid (w² = 0)
+            let cases: Vec<_> = cases.iter().map(|&c| if c.6 < 0.1 { (0.0, 0.0, 0.0, c.3, c.4, c.5, c.6) } else { c }).collect();
+            block_matches_single(&Spherical::default(), &cases, dt);
+            block_matches_single(&Spherical { re_c: 6.0, cd_inf: 0.0 }, &cases, dt);
+            block_matches_single(&saltus_drag_laws::StokesOnly::default(), &cases, dt);
+            block_matches_single(
+                &saltus_drag_laws::RarefiedKnudsen { knudsen: Some(0.3), median_diameter: 1.0, cd_inf: 0.5 },
+                &cases,
+                dt,
+            );
+        }
+    }
+
     /// The projection hands the fluid exactly what the grains received: Σ_c F_c V_c T equals
     /// Σ_p m_p Δv_p over the mobile grains (to round-off), for grains anywhere in the column,
     /// across cell faces, in the stretched part of the grid, cut by the floor, and reaching
@@ -329,14 +446,7 @@ mod tests {
     /// time averages built on it.
     #[test]
     fn projection_gives_the_fluid_exactly_the_grains_momentum() {
-        let grid = GridSpec {
-            dz: 0.05,
-            uniform_height: 5.0,
-            stretch: 1.1,
-            height: 12.0,
-        }
-        .build()
-        .unwrap();
+        let grid = test_grid();
         let top = grid.height();
         let mut g = Grains::default();
         let mut dv = Vec::new();

@@ -146,12 +146,11 @@ fn ere(
     perp: (f64, f64),
 ) -> DragStep {
     let f = -a - r.phi * y0;
-    // component of F along y₀ (none when y₀ = 0: the Jacobian is then isotropic, φ I)
-    let f_par = if w2 > 0.0 {
-        y0 * (f.dot(y0) / w2)
-    } else {
-        DVec2::ZERO
-    };
+    // component of F along y₀ (none when y₀ = 0: the Jacobian is then isotropic, φ I);
+    // selected after the division rather than branched around it, so that a block of
+    // grains runs without a branch ([`drag_steps_fast`])
+    let proj = y0 * (f.dot(y0) / w2);
+    let f_par = DVec2::select(glam::BVec2::splat(w2 > 0.0), proj, DVec2::ZERO);
     let py = r.phi * y0;
     let (e1p, e2p) = par;
     let (e1o, e2o) = perp;
@@ -203,6 +202,71 @@ pub fn drag_step_in_profile<L: DragLaw + ?Sized, P: Fn(f64) -> f64>(
         ere(y0, w2, a, r, dt, e12_series(xp), e12_series(xo))
     } else {
         adaptive(law, c, v0, a, dt, &profile)
+    }
+}
+
+/// Grains per block of [`drag_steps_fast`].
+pub const BLOCK: usize = 32;
+
+/// The inputs of [`drag_steps_fast`], one lane per grain, as columns (so that the lanes'
+/// arithmetic can run in SIMD registers).
+#[derive(Debug, Clone, Copy)]
+pub struct Lanes {
+    /// Grain velocity v(0), x and z components.
+    pub vx: [f64; BLOCK],
+    /// See `vx`.
+    pub vz: [f64; BLOCK],
+    /// Acceleration by all other forces, x and z components.
+    pub ax: [f64; BLOCK],
+    /// See `ax`.
+    pub az: [f64; BLOCK],
+    /// Fluid velocity at the predicted mid-step height.
+    pub u_mid: [f64; BLOCK],
+    /// The grains' constants of the law.
+    pub c: [GrainConstants; BLOCK],
+}
+
+impl Default for Lanes {
+    fn default() -> Self {
+        Self {
+            vx: [0.0; BLOCK],
+            vz: [0.0; BLOCK],
+            ax: [0.0; BLOCK],
+            az: [0.0; BLOCK],
+            u_mid: [0.0; BLOCK],
+            c: [GrainConstants::default(); BLOCK],
+        }
+    }
+}
+
+/// The fast path of [`drag_step_in_profile`] for the first `n` lanes of a block, evaluated
+/// lane-parallel with the same operations in the same order, so that a lane's result is
+/// bitwise the one [`drag_step_in_profile`] returns **where `fast[k]` is set**. Where it is
+/// not (x ≥ [`FAST_PATH_X`]), `out[k]` is meaningless and the caller must take the adaptive
+/// path ([`drag_step_in_profile`]) for that grain.
+///
+/// Branch-free over the lanes for laws whose [`DragLaw::rates`] is (the seed's laws: one
+/// square root), so the compiler can vectorise it; any law gives correct results.
+#[inline(always)]
+pub fn drag_steps_fast<L: DragLaw + ?Sized>(
+    law: &L,
+    lanes: &Lanes,
+    n: usize,
+    dt: f64,
+    out: &mut [DragStep; BLOCK],
+    fast: &mut [bool; BLOCK],
+) {
+    let n = n.min(BLOCK);
+    for k in 0..n {
+        // y₀ = (u_mid − v_x, −v_z), as in `drag_step_in_profile`
+        let y0 = DVec2::new(lanes.u_mid[k] - lanes.vx[k], -lanes.vz[k]);
+        let a = DVec2::new(lanes.ax[k], lanes.az[k]);
+        let w2 = y0.length_squared();
+        let r = law.rates(w2.sqrt(), &lanes.c[k]);
+        let xp = r.slope * dt;
+        let xo = r.phi * dt;
+        fast[k] = xp.max(xo) < FAST_PATH_X;
+        out[k] = ere(y0, w2, a, r, dt, e12_series(xp), e12_series(xo));
     }
 }
 

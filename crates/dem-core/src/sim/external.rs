@@ -4,7 +4,7 @@
 use glam::DVec2;
 
 /// What a non-contact force needs to know about a grain.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 pub struct GrainRef {
     /// Index in the columns (changes when grains are re-sorted).
     pub index: usize,
@@ -66,7 +66,22 @@ pub trait ExternalForce: Sync {
     /// step's start, under the constant acceleration `a_other` by all other forces. Must be
     /// stable for any `dt`.
     fn flow(&self, grain: GrainRef, a_other: DVec2, dt: f64) -> Flow;
+
+    /// [`ExternalForce::flow`] for a block of grains: `out[k]` for `grains[k]` under
+    /// `a_other[k]` (all three of one length; the grain pass hands over at most
+    /// [`FLOW_BLOCK`] mobile grains at a time). An implementation may evaluate the block in
+    /// lanes (SIMD) but must return **bitwise** what `flow` returns for each grain, so that a
+    /// run does not depend on how grains fall into blocks. The default calls `flow` per grain.
+    #[inline]
+    fn flow_block(&self, grains: &[GrainRef], a_other: &[DVec2], dt: f64, out: &mut [Flow]) {
+        for ((g, a), o) in grains.iter().zip(a_other).zip(out.iter_mut()) {
+            *o = self.flow(*g, *a, dt);
+        }
+    }
 }
+
+/// Most grains per call of [`ExternalForce::flow_block`] from the grain pass.
+pub const FLOW_BLOCK: usize = 32;
 
 /// Gravity only (buoyancy-reduced, internal units: |g̃| = 1).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -4,7 +4,7 @@
 use glam::DVec2;
 
 use super::PassResult;
-use super::external::{ExternalForce, GrainRef};
+use super::external::{ExternalForce, FLOW_BLOCK, Flow, GrainRef};
 use super::pairs::{Acc, ChunkScratch};
 use crate::contact::ContactModel;
 
@@ -61,10 +61,9 @@ pub(crate) fn grain_chunk<
     model: &M,
     ext: &E,
     fl: &PassFlags,
-    c: GrainChunk<'_, M>,
+    mut c: GrainChunk<'_, M>,
     scratch: &[ChunkScratch],
 ) -> PassResult {
-    let h = 0.5 * fl.dt;
     let dt = fl.dt;
     let mut res = PassResult::EMPTY;
     if FORCES {
@@ -80,133 +79,243 @@ pub(crate) fn grain_chunk<
             }
         }
     }
-    let mut bad = false;
-    let mut maxd = 0.0f64;
-    let mut floor = 0u64;
-    let mut top_hits = 0u64;
-    let mut moved_out = false;
-    for o in 0..c.pos.len() {
-        let r = c.radius[o];
-        let p = c.pos[o];
-        let im = c.inv_mass[o];
-        // glued grains (inverse mass 0) are masked instead of skipped: no branch
-        let mobile = (im > 0.0) as u8 as f64;
-        // the contact force of the step start (kept from the last pass): needed by the drag
-        // path's correction, and by any pass that does not compute forces itself
-        let f_old = if E::DRAG || !FORCES {
-            c.force[o]
-        } else {
-            DVec2::ZERO
-        };
-        let (mut fo, mut to) = if FORCES {
-            (DVec2::ZERO, 0.0)
-        } else {
-            (f_old, c.torque[o])
-        };
-        if FORCES {
-            let a = c.acc[o];
-            let mut f = a.f;
-            let mut tq = a.tq;
-            // non-short-circuit: one predictable branch (glued grains are interleaved)
-            if (p.y < r) & fl.bottom_wall & (im > 0.0) {
-                let overlap = r - p.y;
-                // n = (0, −1) towards the wall, t = (−1, 0); the wall is at rest; the
-                // contact point is on the wall, at lever arm z from the centre
-                let vn = c.vel[o].y;
-                let vt = c.vel[o].x - c.spin[o] * p.y;
-                let mut wh = c.whist[o];
-                let (fnm, ft) = model.force(&c.wall_pair[o], overlap, vn, vt, &mut wh, dt);
-                if KICK_END {
-                    c.whist[o] = wh;
-                    floor += 1;
+    let mut t = Tally::default();
+    let n = c.pos.len();
+    if E::DRAG && START_NEXT {
+        // In blocks: the per-grain force sums and kicks, then the drag of the whole block in
+        // one tight loop (no dependency between grains: the core overlaps several grains'
+        // square roots and divisions instead of waiting on each), then the drifts. The
+        // arithmetic per grain is the same as in the single loop below.
+        let mut kicked = [Kicked::default(); FLOW_BLOCK];
+        let mut refs = [GrainRef::default(); FLOW_BLOCK];
+        let mut accs = [DVec2::ZERO; FLOW_BLOCK];
+        let mut flows = [Flow::default(); FLOW_BLOCK];
+        let mut lo = 0;
+        while lo < n {
+            let m = FLOW_BLOCK.min(n - lo);
+            // the mobile grains of the block, in order (glued grains feel no flow)
+            let mut j = 0;
+            for k in 0..m {
+                let o = lo + k;
+                let g = forces_and_kicks::<M, E, FORCES, KICK_END, START_NEXT>(
+                    model, fl, &mut c, o, &mut t,
+                );
+                kicked[k] = g;
+                if g.im > 0.0 {
+                    refs[j] = GrainRef {
+                        index: c.base + o,
+                        pos: g.p,
+                        vel: g.v,
+                        radius: c.radius[o],
+                        ext: c.ext[o],
+                    };
+                    accs[j] = g.a;
+                    j += 1;
                 }
-                f += DVec2::new(-ft, fnm);
-                tq += p.y * ft;
-                maxd = maxd.max(overlap);
-            } else if KICK_END && c.whist[o] != M::History::default() {
-                c.whist[o] = M::History::default();
             }
-            fo = f;
-            to = tq;
-            // the drag path needs the step-start force at the next pass; the plain path only
-            // when no step starts here (a fused step uses it right away)
-            if E::DRAG || !START_NEXT {
-                c.force[o] = f;
-                c.torque[o] = tq;
+            ext.flow_block(&refs[..j], &accs[..j], dt, &mut flows[..j]);
+            let mut j = 0;
+            for k in 0..m {
+                let g = kicked[k];
+                let flow = if g.im > 0.0 {
+                    j += 1;
+                    flows[j - 1]
+                } else {
+                    Flow::default()
+                };
+                drift::<M, E, START_NEXT>(fl, &mut c, lo + k, g, flow, &mut t);
             }
+            lo += m;
         }
-        let a = (fo * im + fl.acc) * mobile;
-        let alpha = to * c.inv_inertia[o];
-        let mut v = c.vel[o];
-        let mut w = c.spin[o];
-        let mut x = p;
-        if KICK_END {
-            if E::DRAG {
-                // v(n+1) = v(dt) + (a_{n+1} − a_n) dt/2 (gravity cancels)
-                v = c.vel_end[o] + (fo - f_old) * (im * h) * mobile;
-            } else {
-                v += a * h;
-            }
-            w += alpha * h;
+    } else {
+        for o in 0..n {
+            let g = forces_and_kicks::<M, E, FORCES, KICK_END, START_NEXT>(
+                model, fl, &mut c, o, &mut t,
+            );
+            drift::<M, E, START_NEXT>(fl, &mut c, o, g, Flow::default(), &mut t);
         }
-        if START_NEXT {
-            w += alpha * h;
-            if E::DRAG {
-                let mut v_end = v + a * dt;
-                let mut v_mean = v + a * h;
-                if im > 0.0 {
-                    let flow = ext.flow(
-                        GrainRef {
-                            index: c.base + o,
-                            pos: p,
-                            vel: v,
-                            radius: r,
-                            ext: c.ext[o],
-                        },
-                        a,
-                        dt,
-                    );
-                    v_end += flow.dv;
-                    v_mean += flow.dv_mean;
-                    if E::RECORD {
-                        c.dva[o] += flow.dv;
-                    }
-                }
-                x = p + v_mean * dt;
-                let top = fl.height - r;
-                if x.y > top {
-                    x.y = 2.0 * top - x.y;
-                    v_mean.y = -v_mean.y.abs();
-                    v_end.y = -v_end.y.abs();
-                    top_hits += 1;
-                }
-                c.vel_end[o] = v_end;
-                v = v_mean;
-            } else {
-                v += a * h;
-                x = p + v * dt;
-                let top = fl.height - r;
-                if x.y > top {
-                    x.y = 2.0 * top - x.y;
-                    v.y = -v.y.abs();
-                    top_hits += 1;
-                }
-            }
-            // the list stays valid while every grain stays within its allowance
-            moved_out |= (x - c.x_ref[o]).length_squared() > c.allow2[o];
-        }
-        // NaN and ±∞ propagate through this per-grain sum; the flags are OR-ed as integers
-        // so no floating-point dependency chain runs across grains
-        let sum = (v.x + v.y) + (w + x.x) + x.y;
-        bad |= !sum.is_finite();
-        c.pos[o] = x;
-        c.vel[o] = v;
-        c.spin[o] = w;
     }
+    let Tally {
+        bad,
+        maxd,
+        floor,
+        top_hits,
+        moved_out,
+    } = t;
     res.finite = !bad;
     res.max_overlap = maxd;
     res.floor_contacts = floor;
     res.top_hits = top_hits;
     res.rebuild = moved_out;
     res
+}
+
+/// Per-chunk counts and flags of a grain pass.
+#[derive(Default)]
+struct Tally {
+    bad: bool,
+    maxd: f64,
+    floor: u64,
+    top_hits: u64,
+    moved_out: bool,
+}
+
+/// A grain after its force sum and kicks, before its drift.
+#[derive(Clone, Copy, Default)]
+struct Kicked {
+    /// Position at the step start.
+    p: DVec2,
+    /// Velocity after the kicks (the step-start velocity when a step starts).
+    v: DVec2,
+    /// Spin after the kicks.
+    w: f64,
+    /// Acceleration by all non-drag forces (zero for glued grains).
+    a: DVec2,
+    /// Inverse mass (0 for glued grains).
+    im: f64,
+}
+
+/// Force sum of grain `o` (with the imports already in `acc` and the bottom wall), the end
+/// of its current step (`KICK_END`) and the spin half kick of the next (`START_NEXT`).
+#[inline(always)]
+fn forces_and_kicks<
+    M: ContactModel,
+    E: ExternalForce,
+    const FORCES: bool,
+    const KICK_END: bool,
+    const START_NEXT: bool,
+>(
+    model: &M,
+    fl: &PassFlags,
+    c: &mut GrainChunk<'_, M>,
+    o: usize,
+    t: &mut Tally,
+) -> Kicked {
+    let h = 0.5 * fl.dt;
+    let dt = fl.dt;
+    let r = c.radius[o];
+    let p = c.pos[o];
+    let im = c.inv_mass[o];
+    // glued grains (inverse mass 0) are masked instead of skipped: no branch
+    let mobile = (im > 0.0) as u8 as f64;
+    // the contact force of the step start (kept from the last pass): needed by the drag
+    // path's correction, and by any pass that does not compute forces itself
+    let f_old = if E::DRAG || !FORCES {
+        c.force[o]
+    } else {
+        DVec2::ZERO
+    };
+    let (mut fo, mut to) = if FORCES {
+        (DVec2::ZERO, 0.0)
+    } else {
+        (f_old, c.torque[o])
+    };
+    if FORCES {
+        let a = c.acc[o];
+        let mut f = a.f;
+        let mut tq = a.tq;
+        // non-short-circuit: one predictable branch (glued grains are interleaved)
+        if (p.y < r) & fl.bottom_wall & (im > 0.0) {
+            let overlap = r - p.y;
+            // n = (0, −1) towards the wall, t = (−1, 0); the wall is at rest; the
+            // contact point is on the wall, at lever arm z from the centre
+            let vn = c.vel[o].y;
+            let vt = c.vel[o].x - c.spin[o] * p.y;
+            let mut wh = c.whist[o];
+            let (fnm, ft) = model.force(&c.wall_pair[o], overlap, vn, vt, &mut wh, dt);
+            if KICK_END {
+                c.whist[o] = wh;
+                t.floor += 1;
+            }
+            f += DVec2::new(-ft, fnm);
+            tq += p.y * ft;
+            t.maxd = t.maxd.max(overlap);
+        } else if KICK_END && c.whist[o] != M::History::default() {
+            c.whist[o] = M::History::default();
+        }
+        fo = f;
+        to = tq;
+        // the drag path needs the step-start force at the next pass; the plain path only
+        // when no step starts here (a fused step uses it right away)
+        if E::DRAG || !START_NEXT {
+            c.force[o] = f;
+            c.torque[o] = tq;
+        }
+    }
+    let a = (fo * im + fl.acc) * mobile;
+    let alpha = to * c.inv_inertia[o];
+    let mut v = c.vel[o];
+    let mut w = c.spin[o];
+    if KICK_END {
+        if E::DRAG {
+            // v(n+1) = v(dt) + (a_{n+1} − a_n) dt/2 (gravity cancels)
+            v = c.vel_end[o] + (fo - f_old) * (im * h) * mobile;
+        } else {
+            v += a * h;
+        }
+        w += alpha * h;
+    }
+    if START_NEXT {
+        w += alpha * h;
+    }
+    Kicked { p, v, w, a, im }
+}
+
+/// The drift of grain `o` (`START_NEXT`; with `flow`, the drag's share of the step, when
+/// `E::DRAG`), the top reflection and the list-validity check; stores the grain's state.
+#[inline(always)]
+fn drift<M: ContactModel, E: ExternalForce, const START_NEXT: bool>(
+    fl: &PassFlags,
+    c: &mut GrainChunk<'_, M>,
+    o: usize,
+    g: Kicked,
+    flow: Flow,
+    t: &mut Tally,
+) {
+    let h = 0.5 * fl.dt;
+    let dt = fl.dt;
+    let Kicked { p, mut v, w, a, im } = g;
+    let r = c.radius[o];
+    let mut x = p;
+    if START_NEXT {
+        if E::DRAG {
+            let mut v_end = v + a * dt;
+            let mut v_mean = v + a * h;
+            if im > 0.0 {
+                v_end += flow.dv;
+                v_mean += flow.dv_mean;
+                if E::RECORD {
+                    c.dva[o] += flow.dv;
+                }
+            }
+            x = p + v_mean * dt;
+            let top = fl.height - r;
+            if x.y > top {
+                x.y = 2.0 * top - x.y;
+                v_mean.y = -v_mean.y.abs();
+                v_end.y = -v_end.y.abs();
+                t.top_hits += 1;
+            }
+            c.vel_end[o] = v_end;
+            v = v_mean;
+        } else {
+            v += a * h;
+            x = p + v * dt;
+            let top = fl.height - r;
+            if x.y > top {
+                x.y = 2.0 * top - x.y;
+                v.y = -v.y.abs();
+                t.top_hits += 1;
+            }
+        }
+        // the list stays valid while every grain stays within its allowance
+        t.moved_out |= (x - c.x_ref[o]).length_squared() > c.allow2[o];
+    }
+    // NaN and ±∞ propagate through this per-grain sum; the flags are OR-ed as integers
+    // so no floating-point dependency chain runs across grains
+    let sum = (v.x + v.y) + (w + x.x) + x.y;
+    t.bad |= !sum.is_finite();
+    c.pos[o] = x;
+    c.vel[o] = v;
+    c.spin[o] = w;
 }
