@@ -79,8 +79,8 @@ pub struct RunArgs {
     /// a bed-preparation checkpoint) from its scene.ron; nothing to do if it finished.
     #[arg(long, conflicts_with_all = ["scene", "out", "force"])]
     pub resume: Option<PathBuf>,
-    /// Worker threads (default: 1 below 2500 grains, where one thread is faster, else all
-    /// cores). Results are bitwise identical for any count.
+    /// Worker threads (default: all cores from 513 grains, i.e. two grain chunks of 512;
+    /// 1 below, where a step has one chunk). Results are bitwise identical for any count.
     #[arg(long)]
     pub threads: Option<usize>,
     /// No progress bar or periodic log lines.

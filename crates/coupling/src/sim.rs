@@ -302,10 +302,12 @@ pub struct Simulation<D: DragLaw, C: ContactModel, T: TurbulenceClosure> {
 /// otherwise run for hours between checks).
 const MAX_WORK: u64 = 2_000_000;
 
-/// Below this many grains a coupled step is faster on one thread than on two (measured on
-/// the default scene, 1 080 grains: 28.4 s on 1 thread, 31.8 s on 2 for the same run; the
-/// per-step synchronisation outweighs the split work). Results are identical either way.
-pub const SERIAL_BELOW_GRAINS: usize = 2500;
+/// Below this many grains a run uses one thread by default: the DEM's passes then have a
+/// single grain chunk (512 grains) and run serially anyway. Above it two threads pay since
+/// passes of two chunks run in parallel (`saltus bench coupled --repeat 3 --threads 1|2`,
+/// default scene, 1 079 grains: 60.7 → 42.1 ns per grain-step; `--length 66`, 594 grains
+/// in a 512 + 82 split: 58.1 → 53.2). Results are identical either way.
+pub const SERIAL_BELOW_GRAINS: usize = 513;
 
 /// The thread count used when the caller does not pin one: 1 for small systems, else the
 /// size of rayon's global pool (which honours `RAYON_NUM_THREADS`). Always a concrete count:

@@ -35,9 +35,11 @@ use pairs::{Acc, ChunkScratch, PairChunk, State, pair_chunk};
 /// Grains per parallel task (and per accumulation chunk: the summation order depends on it,
 /// never on the thread count).
 const GRAIN_CHUNK: usize = 512;
-/// Below this many chunks a pass runs on the calling thread: waking the pool costs more
-/// than it saves (results are identical either way).
-const MIN_PARALLEL_CHUNKS: usize = 4;
+/// Below this many chunks a pass runs on the calling thread (results are identical either
+/// way). Two chunks already pay on two threads: the default coupled scene (1 079 grains,
+/// three chunks) runs 42 instead of 61 ns per grain-step (`saltus bench coupled --threads 2`;
+/// it was serial with the earlier limit of 4).
+const MIN_PARALLEL_CHUNKS: usize = 2;
 
 /// A quasi-2D DEM of spheres in the x–z plane, periodic in x, with glued bottom grains, an
 /// optional flat bottom wall and a reflective top, generic over the contact model.

@@ -18,6 +18,9 @@ pub(crate) struct Acc {
 #[derive(Debug, Clone, Default)]
 pub(crate) struct ChunkScratch {
     touching: Vec<u32>,
+    /// Separations (x_j − x_i with the periodic shift) of the touching pairs, in the order of
+    /// `touching`.
+    sep: Vec<DVec2>,
     /// The touching pairs of the last committed pass (chunk-local indices, ascending); `None`
     /// after a list rebuild or an import, when it is recovered from the episode peaks.
     prev: Option<Vec<u32>>,
@@ -109,6 +112,12 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
     if touching.len() < np + 1 {
         touching.resize(np + 1, 0);
     }
+    // the sweep's separation of each touching pair, for the force loop (no second gather of
+    // the two positions and the shift)
+    let sep = &mut scr.sep;
+    if sep.len() < np + 1 {
+        sep.resize(np + 1, DVec2::ZERO);
+    }
     scr.ended.clear();
     // 1. sweep: one flat, branch-free loop over the chunk's pairs (rows of ~3 pairs would
     // cost a mispredicted loop exit per grain)
@@ -123,9 +132,11 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
         let dz = pjv.y - pi.y;
         let rsum = radius[i] + radius[j];
         touching[m] = k as u32;
+        sep[m] = DVec2::new(dx, dz);
         m += (dx * dx + dz * dz < rsum * rsum) as usize;
     }
     let touching = &touching[..m];
+    let sep = &sep[..m];
     // 2. forces, in pair order
     for a in c.acc.iter_mut() {
         *a = Acc::default();
@@ -136,17 +147,13 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
         e.clear();
     }
     let mut maxd = 0.0f64;
-    for &k in touching {
+    for (&k, d) in touching.iter().zip(sep) {
         let k = k as usize;
         let i = pi_all[k] as usize;
-        let p = jp[k];
-        let j = packed_index(p);
-        let pi = pos[i];
-        let pjv = pos[j];
+        let j = packed_index(jp[k]);
         let ri = radius[i];
         let rj = radius[j];
-        let dx = pjv.x - pi.x + shifts[packed_shift(p)];
-        let dz = pjv.y - pi.y;
+        let (dx, dz) = (d.x, d.y);
         let dist = (dx * dx + dz * dz).sqrt();
         let inv = 1.0 / dist;
         let (nx, nz) = (dx * inv, dz * inv);
