@@ -107,9 +107,9 @@ fn contact_diagnostics_start_with_the_run() {
     assert_eq!(c.run_max_overlap, 0.0);
 }
 
-/// Bitwise identical coupled runs on 1 and 2 threads with enough grains (> 4 chunks of 512)
-/// that the DEM passes, the drag path and the projection actually split across threads
-/// (the resume test above runs below that size and so compares serial with serial).
+/// Bitwise identical coupled runs on 1 and 2 threads with enough grains (> 4 chunks of 512,
+/// and more than one 1 024-grain projection chunk) that the DEM passes, the drag path and
+/// the projection all split across threads.
 #[test]
 fn coupled_run_is_identical_on_one_and_two_threads() {
     let mut s = Scene::default_scene();

@@ -84,8 +84,10 @@ pub(crate) fn grain_chunk<
     if E::DRAG && START_NEXT {
         // In blocks: the per-grain force sums and kicks, then the drag of the whole block in
         // one tight loop (no dependency between grains: the core overlaps several grains'
-        // square roots and divisions instead of waiting on each), then the drifts. The
-        // arithmetic per grain is the same as in the single loop below.
+        // square roots and divisions instead of waiting on each), then the drifts. Per grain
+        // the same operations as one grain at a time: `ExternalForce::flow_block` must return
+        // bitwise what `flow` does (tests/flow_block.rs, and coupling's
+        // `flow_block_is_bitwise_flow`).
         let mut kicked = [Kicked::default(); FLOW_BLOCK];
         let mut refs = [GrainRef::default(); FLOW_BLOCK];
         let mut accs = [DVec2::ZERO; FLOW_BLOCK];
