@@ -2,12 +2,13 @@
 //! x = dt/τ_p ~ 10⁻⁵), for 1 024 independent grains: the cost that the coupled grain pass adds
 //! to a DEM step. `cargo bench --bench drag_kernels`.
 
-use criterion::{BenchmarkId, Criterion, Throughput, black_box, criterion_group, criterion_main};
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use glam::DVec2;
 use saltus_drag_laws::integrate::{
     BLOCK, DragStep, GrainConstants, Lanes, drag_step_in_profile, drag_steps_fast,
 };
 use saltus_drag_laws::{DragLaw, Fluid, Grain, Spherical};
+use std::hint::black_box;
 
 fn kernels(c: &mut Criterion) {
     // terrestrial aeolian saltation in internal units (d = g̃ = ρp = 1): s = 2000, Ga = 10
