@@ -283,64 +283,69 @@ pub fn project_exchange<D: DragLaw>(
     let ng = grains.len();
     // 1/(cell volume) per cell, once per update
     let inv_vol: Vec<f64> = widths.iter().map(|w| 1.0 / (area * w)).collect();
-    let partial: Vec<[Vec<f64>; 3]> = (0..ng.div_ceil(PROJECT_CHUNK))
-        .into_par_iter()
-        .map(|chunk| {
-            let mut phi = vec![0.0; n];
-            let mut force = vec![0.0; n];
-            let mut beta = vec![0.0; n];
-            for i in chunk * PROJECT_CHUNK..((chunk + 1) * PROJECT_CHUNK).min(ng) {
-                let r = grains.radius[i];
-                let z = grains.pos[i].y;
-                let m = grains.mass[i];
-                let vp = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
-                let inv_vp = 1.0 / vp;
-                let d = 2.0 * r;
-                let uf = grid.interpolate(u, z);
-                let (fx, b) = if grains.inv_mass[i] > 0.0 {
-                    let fx = m * dv_accum[i].x / interval;
-                    let v = grains.vel[i];
-                    let w = DVec2::new(uf - v.x, -v.y).length();
-                    let fprime = law.force_derivative(w, fluid, d);
-                    let b = if fprime > 0.0 {
-                        m * (-(-interval * fprime / m).exp_m1()) / interval
-                    } else {
-                        0.0
-                    };
-                    (fx, b)
+    let chunk_sums = |chunk: usize| {
+        let mut phi = vec![0.0; n];
+        let mut force = vec![0.0; n];
+        let mut beta = vec![0.0; n];
+        for i in chunk * PROJECT_CHUNK..((chunk + 1) * PROJECT_CHUNK).min(ng) {
+            let r = grains.radius[i];
+            let z = grains.pos[i].y;
+            let m = grains.mass[i];
+            let vp = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+            let inv_vp = 1.0 / vp;
+            let d = 2.0 * r;
+            let uf = grid.interpolate(u, z);
+            let (fx, b) = if grains.inv_mass[i] > 0.0 {
+                let fx = m * dv_accum[i].x / interval;
+                let v = grains.vel[i];
+                let w = DVec2::new(uf - v.x, -v.y).length();
+                let fprime = law.force_derivative(w, fluid, d);
+                let b = if fprime > 0.0 {
+                    m * (-(-interval * fprime / m).exp_m1()) / interval
                 } else {
-                    let w = uf.abs();
-                    (
-                        law.force_magnitude(w, fluid, d) * uf.signum(),
-                        law.force_derivative(w, fluid, d),
-                    )
+                    0.0
                 };
-                let lo = grid.cell_of(z - r);
-                let hi = grid.cell_of(z + r).min(n - 1);
-                // the slice volumes as differences of the cap volume F(face) below each face
-                // (each face evaluated once)
-                let mut below = cap_volume(r, faces[lo] - z);
-                // the force is spread over the part of the grain inside the column (a grain
-                // cut by the floor gives all of it to the cells it overlaps: the fluid gets
-                // exactly minus what the grain received)
-                let inside = cap_volume(r, faces[hi + 1] - z) - below;
-                let inv_in = if inside > 0.0 { 1.0 / inside } else { inv_vp };
-                for c in lo..=hi {
-                    let up = cap_volume(r, faces[c + 1] - z);
-                    let v = up - below;
-                    below = up;
-                    if v <= 0.0 {
-                        continue;
-                    }
-                    phi[c] += v * inv_vol[c];
-                    let w = v * inv_in * inv_vol[c];
-                    force[c] += fx * w;
-                    beta[c] += b * w;
+                (fx, b)
+            } else {
+                let w = uf.abs();
+                (
+                    law.force_magnitude(w, fluid, d) * uf.signum(),
+                    law.force_derivative(w, fluid, d),
+                )
+            };
+            let lo = grid.cell_of(z - r);
+            let hi = grid.cell_of(z + r).min(n - 1);
+            // the slice volumes as differences of the cap volume F(face) below each face
+            // (each face evaluated once)
+            let mut below = cap_volume(r, faces[lo] - z);
+            // the force is spread over the part of the grain inside the column (a grain
+            // cut by the floor gives all of it to the cells it overlaps: the fluid gets
+            // exactly minus what the grain received)
+            let inside = cap_volume(r, faces[hi + 1] - z) - below;
+            let inv_in = if inside > 0.0 { 1.0 / inside } else { inv_vp };
+            for c in lo..=hi {
+                let up = cap_volume(r, faces[c + 1] - z);
+                let v = up - below;
+                below = up;
+                if v <= 0.0 {
+                    continue;
                 }
+                phi[c] += v * inv_vol[c];
+                let w = v * inv_in * inv_vol[c];
+                force[c] += fx * w;
+                beta[c] += b * w;
             }
-            [phi, force, beta]
-        })
-        .collect();
+        }
+        [phi, force, beta]
+    };
+    // the same chunk sums in the same order either way; on one thread without rayon (whose
+    // parallel iterator would hand the work to the global pool and wake its threads)
+    let chunks = 0..ng.div_ceil(PROJECT_CHUNK);
+    let partial: Vec<[Vec<f64>; 3]> = if rayon::current_num_threads() == 1 {
+        chunks.map(chunk_sums).collect()
+    } else {
+        chunks.into_par_iter().map(chunk_sums).collect()
+    };
     out.phi.iter_mut().for_each(|v| *v = 0.0);
     out.force.iter_mut().for_each(|v| *v = 0.0);
     out.beta.iter_mut().for_each(|v| *v = 0.0);

@@ -638,7 +638,10 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
                         let u_old = if f.coupling == Coupling::TwoWay {
                             let u = f.column.velocity().to_vec();
                             let g = self.dem.grains();
-                            f.exchange_step(g, &acc, &u, interval, interval, tau, length)?;
+                            // on the run's threads (a one-thread run stays on one thread)
+                            self.dem.install(|| {
+                                f.exchange_step(g, &acc, &u, interval, interval, tau, length)
+                            })?;
                             Some(u)
                         } else {
                             None

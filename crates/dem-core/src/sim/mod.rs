@@ -263,7 +263,10 @@ impl<M: ContactModel> Dem<M> {
         self.time = time;
     }
 
-    fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+    /// Runs `f` on this DEM's thread pool (see [`Dem::with_threads`]; on the caller's
+    /// thread without one), so that work alongside the DEM, e.g. a fluid update, uses the
+    /// run's threads and not rayon's global pool.
+    pub fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
         match &self.pool {
             Some(p) => p.install(f),
             None => f(),
