@@ -8,7 +8,7 @@ use saltus_analysis::stats::{
     GrainSample, ProfileAccumulator, TransportQuantities, batch_means_converged,
 };
 use saltus_dem_core::bed::Uniform;
-use saltus_dem_core::{ContactModel, DVec2, Dem, DemParams, Grains, Gravity};
+use saltus_dem_core::{ContactModel, DVec2, Dem, DemParams, GRAIN_CHUNK, Grains, Gravity};
 use saltus_drag_laws::{DragLaw, Fluid};
 use saltus_fluid_rans::{
     Column, ColumnParams, Exchange, GridSpec, MIN_FLUID_FRACTION, MomentumForm, TurbulenceClosure,
@@ -307,7 +307,7 @@ const MAX_WORK: u64 = 2_000_000;
 /// passes of two chunks run in parallel (`saltus bench coupled --repeat 3 --threads 1|2`,
 /// default scene, 1 079 grains: 60.7 → 42.1 ns per grain-step; `--length 66`, 594 grains
 /// in a 512 + 82 split: 58.1 → 53.2). Results are identical either way.
-pub const SERIAL_BELOW_GRAINS: usize = 513;
+pub const SERIAL_BELOW_GRAINS: usize = GRAIN_CHUNK + 1;
 
 /// The thread count used when the caller does not pin one: 1 for small systems, else the
 /// size of rayon's global pool (which honours `RAYON_NUM_THREADS`). Always a concrete count:

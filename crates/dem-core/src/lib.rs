@@ -28,7 +28,7 @@ pub use grains::Grains;
 pub use sim::stats;
 pub use sim::{
     ContactStats, Dem, DemParams, DemState, Diagnostics, ExternalForce, FLOW_BLOCK, Flow, Fnv,
-    GrainRef, Gravity, LinearDamping,
+    GRAIN_CHUNK, GrainRef, Gravity, LinearDamping,
 };
 
 /// Errors of the DEM.

@@ -34,7 +34,7 @@ use pairs::{Acc, ChunkScratch, PairChunk, State, pair_chunk};
 
 /// Grains per parallel task (and per accumulation chunk: the summation order depends on it,
 /// never on the thread count).
-const GRAIN_CHUNK: usize = 512;
+pub const GRAIN_CHUNK: usize = 512;
 /// Below this many chunks a pass runs on the calling thread (results are identical either
 /// way). Two chunks already pay on two threads: the default coupled scene (1 079 grains,
 /// three chunks) runs 42 instead of 61 ns per grain-step (`saltus bench coupled --threads 2`;
