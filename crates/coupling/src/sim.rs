@@ -609,7 +609,19 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
     }
 
     /// Advances `steps` DEM steps, updating the fluid every `fluid_every` steps.
-    fn advance(&mut self, mut steps: u64) -> Result<(), CouplingError> {
+    ///
+    /// The whole stretch runs on the DEM's pool, entered once here: the DEM runs between
+    /// fluid updates and the updates themselves then stay on its threads without a hand-off
+    /// each (on one thread that hand-off, a wake-up of the pool's worker per fluid update,
+    /// was about a tenth of a small coupled run).
+    fn advance(&mut self, steps: u64) -> Result<(), CouplingError> {
+        match self.dem.pool() {
+            Some(pool) => pool.install(|| self.advance_here(steps)),
+            None => self.advance_here(steps),
+        }
+    }
+
+    fn advance_here(&mut self, mut steps: u64) -> Result<(), CouplingError> {
         let length = self.scene.domain.length;
         let tau = self.resolved.tau();
         let averaging = self.clock.phase == Phase::Averaging;

@@ -263,6 +263,13 @@ impl<M: ContactModel> Dem<M> {
         self.time = time;
     }
 
+    /// This DEM's dedicated thread pool ([`Dem::with_threads`]), if it has one: a driver that
+    /// calls [`Dem::run`] often (e.g. between fluid updates) can enter it once around the
+    /// whole loop; `run` and [`Dem::install`] called on its workers then start at once.
+    pub fn pool(&self) -> Option<Arc<rayon::ThreadPool>> {
+        self.pool.clone()
+    }
+
     /// Runs `f` on this DEM's thread pool (see [`Dem::with_threads`]; on the caller's
     /// thread without one), so that work alongside the DEM, e.g. a fluid update, uses the
     /// run's threads and not rayon's global pool.
