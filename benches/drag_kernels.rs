@@ -5,7 +5,8 @@
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use glam::DVec2;
 use saltus_drag_laws::integrate::{
-    BLOCK, DragStep, GrainConstants, Lanes, drag_step_in_profile, drag_steps_fast,
+    BLOCK, GrainConstants, LaneSteps, Lanes, drag_step_in_profile, drag_steps_fast,
+    drag_steps_fast_dispatch,
 };
 use saltus_drag_laws::{DragLaw, Fluid, Grain, Spherical};
 use std::hint::black_box;
@@ -56,29 +57,48 @@ fn kernels(c: &mut Criterion) {
     });
     g.bench_with_input(BenchmarkId::new("fast_path_blocks", n), &n, |b, _| {
         let mut lanes = Lanes::default();
-        let mut out = [DragStep::default(); BLOCK];
-        let mut fast = [false; BLOCK];
+        let mut out = LaneSteps::default();
         b.iter(|| {
             let mut sum = DVec2::ZERO;
             for lo in (0..n).step_by(BLOCK) {
                 let m = BLOCK.min(n - lo);
                 for k in 0..m {
                     let i = lo + k;
-                    lanes.vx[k] = vel[i].x;
-                    lanes.vz[k] = vel[i].y;
-                    lanes.ax[k] = acc[i].x;
-                    lanes.az[k] = acc[i].y;
-                    lanes.u_mid[k] = 8.0 * (i as f64 / n as f64);
-                    lanes.c[k] = consts[i];
+                    lanes.set(k, vel[i], acc[i], 8.0 * (i as f64 / n as f64), &consts[i]);
                 }
-                drag_steps_fast(&law, &lanes, m, dt, &mut out, &mut fast);
+                drag_steps_fast(&law, &lanes, m, dt, &mut out);
                 for k in 0..m {
-                    sum += out[k].dv + out[k].dv_mean;
+                    let st = out.get(k);
+                    sum += st.dv + st.dv_mean;
                 }
             }
             black_box(sum)
         })
     });
+    g.bench_with_input(
+        BenchmarkId::new("fast_path_blocks_dispatch", n),
+        &n,
+        |b, _| {
+            let mut lanes = Lanes::default();
+            let mut out = LaneSteps::default();
+            b.iter(|| {
+                let mut sum = DVec2::ZERO;
+                for lo in (0..n).step_by(BLOCK) {
+                    let m = BLOCK.min(n - lo);
+                    for k in 0..m {
+                        let i = lo + k;
+                        lanes.set(k, vel[i], acc[i], 8.0 * (i as f64 / n as f64), &consts[i]);
+                    }
+                    drag_steps_fast_dispatch(&law, &lanes, m, dt, &mut out);
+                    for k in 0..m {
+                        let st = out.get(k);
+                        sum += st.dv + st.dv_mean;
+                    }
+                }
+                black_box(sum)
+            })
+        },
+    );
     g.finish();
 }
 

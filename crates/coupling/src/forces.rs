@@ -1,8 +1,8 @@
 //! Fluid forces on grains and the grain → fluid momentum exchange.
 
 use saltus_dem_core::{DVec2, ExternalForce, Flow, GrainRef, Grains};
-use saltus_drag_laws::integrate::{BLOCK, Lanes, drag_steps_fast};
-use saltus_drag_laws::{DragLaw, DragStep, Fluid, Grain, GrainConstants, drag_step_in_profile};
+use saltus_drag_laws::integrate::{BLOCK, LaneSteps, Lanes, drag_steps_fast_dispatch};
+use saltus_drag_laws::{DragLaw, Fluid, Grain, GrainConstants, drag_step_in_profile};
 use saltus_fluid_rans::Grid;
 
 /// Out-of-plane depth W of the quasi-2D slab used for concentrations and stresses: one
@@ -158,27 +158,23 @@ impl<D: DragLaw> ExternalForce for FluidForce<'_, D> {
     #[inline]
     fn flow_block(&self, grains: &[GrainRef], a: &[DVec2], dt: f64, out: &mut [Flow]) {
         let mut lanes = Lanes::default();
-        let mut steps = [DragStep::default(); BLOCK];
-        let mut fast = [false; BLOCK];
+        let mut steps = LaneSteps::default();
         let n = grains.len().min(a.len()).min(out.len());
         let mut lo = 0;
         while lo < n {
             let m = BLOCK.min(n - lo);
             for k in 0..m {
                 let g = &grains[lo + k];
-                lanes.u_mid[k] = self.table.at(g.pos.y + 0.5 * dt * g.vel.y);
-                lanes.vx[k] = g.vel.x;
-                lanes.vz[k] = g.vel.y;
-                lanes.ax[k] = a[lo + k].x;
-                lanes.az[k] = a[lo + k].y;
-                lanes.c[k] = GrainConstants(g.ext);
+                let u_mid = self.table.at(g.pos.y + 0.5 * dt * g.vel.y);
+                lanes.set(k, g.vel, a[lo + k], u_mid, &GrainConstants(g.ext));
             }
-            drag_steps_fast(self.law, &lanes, m, dt, &mut steps, &mut fast);
+            drag_steps_fast_dispatch(self.law, &lanes, m, dt, &mut steps);
             for k in 0..m {
-                out[lo + k] = if fast[k] {
+                out[lo + k] = if steps.fast[k] {
+                    let st = steps.get(k);
                     Flow {
-                        dv: steps[k].dv,
-                        dv_mean: steps[k].dv_mean,
+                        dv: st.dv,
+                        dv_mean: st.dv_mean,
                     }
                 } else {
                     self.flow(grains[lo + k], a[lo + k], dt)

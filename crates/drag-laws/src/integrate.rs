@@ -209,7 +209,8 @@ pub fn drag_step_in_profile<L: DragLaw + ?Sized, P: Fn(f64) -> f64>(
 pub const BLOCK: usize = 32;
 
 /// The inputs of [`drag_steps_fast`], one lane per grain, as columns (so that the lanes'
-/// arithmetic can run in SIMD registers).
+/// arithmetic can run in SIMD registers: every field is a contiguous column, the grain
+/// constants too).
 #[derive(Debug, Clone, Copy)]
 pub struct Lanes {
     /// Grain velocity v(0), x and z components.
@@ -222,8 +223,9 @@ pub struct Lanes {
     pub az: [f64; BLOCK],
     /// Fluid velocity at the predicted mid-step height.
     pub u_mid: [f64; BLOCK],
-    /// The grains' constants of the law.
-    pub c: [GrainConstants; BLOCK],
+    /// The grains' constants of the law, by constant: `c[j][k]` is `GrainConstants.0[j]` of
+    /// lane k.
+    pub c: [[f64; BLOCK]; 4],
 }
 
 impl Default for Lanes {
@@ -234,27 +236,83 @@ impl Default for Lanes {
             ax: [0.0; BLOCK],
             az: [0.0; BLOCK],
             u_mid: [0.0; BLOCK],
-            c: [GrainConstants::default(); BLOCK],
+            c: [[0.0; BLOCK]; 4],
+        }
+    }
+}
+
+impl Lanes {
+    /// Sets lane `k` to a grain with velocity `v`, acceleration by other forces `a`, fluid
+    /// velocity `u_mid` at its predicted mid-step height and constants `c`.
+    #[inline(always)]
+    pub fn set(&mut self, k: usize, v: DVec2, a: DVec2, u_mid: f64, c: &GrainConstants) {
+        self.vx[k] = v.x;
+        self.vz[k] = v.y;
+        self.ax[k] = a.x;
+        self.az[k] = a.y;
+        self.u_mid[k] = u_mid;
+        for (col, &cj) in self.c.iter_mut().zip(&c.0) {
+            col[k] = cj;
+        }
+    }
+}
+
+/// The outputs of [`drag_steps_fast`], as columns: lane k holds the [`DragStep`] of grain k
+/// where `fast[k]` is set.
+#[derive(Debug, Clone, Copy)]
+pub struct LaneSteps {
+    /// [`DragStep::dv`], x and z components.
+    pub dv_x: [f64; BLOCK],
+    /// See `dv_x`.
+    pub dv_z: [f64; BLOCK],
+    /// [`DragStep::dv_mean`], x and z components.
+    pub mean_x: [f64; BLOCK],
+    /// See `mean_x`.
+    pub mean_z: [f64; BLOCK],
+    /// Whether the lane took the fast path (x < [`FAST_PATH_X`]); where not, its step is
+    /// meaningless and the grain needs [`drag_step_in_profile`].
+    pub fast: [bool; BLOCK],
+}
+
+impl Default for LaneSteps {
+    fn default() -> Self {
+        Self {
+            dv_x: [0.0; BLOCK],
+            dv_z: [0.0; BLOCK],
+            mean_x: [0.0; BLOCK],
+            mean_z: [0.0; BLOCK],
+            fast: [false; BLOCK],
+        }
+    }
+}
+
+impl LaneSteps {
+    /// The step of lane `k` (meaningful where `fast[k]`).
+    #[inline(always)]
+    pub fn get(&self, k: usize) -> DragStep {
+        DragStep {
+            dv: DVec2::new(self.dv_x[k], self.dv_z[k]),
+            dv_mean: DVec2::new(self.mean_x[k], self.mean_z[k]),
         }
     }
 }
 
 /// The fast path of [`drag_step_in_profile`] for the first `n` lanes of a block, evaluated
 /// lane-parallel with the same operations in the same order, so that a lane's result is
-/// bitwise the one [`drag_step_in_profile`] returns **where `fast[k]` is set**. Where it is
-/// not (x ≥ [`FAST_PATH_X`]), `out[k]` is meaningless and the caller must take the adaptive
-/// path ([`drag_step_in_profile`]) for that grain.
+/// bitwise the one [`drag_step_in_profile`] returns **where `out.fast[k]` is set**. Where it
+/// is not (x ≥ [`FAST_PATH_X`]), the lane's step is meaningless and the caller must take the
+/// adaptive path ([`drag_step_in_profile`]) for that grain.
 ///
 /// Branch-free over the lanes for laws whose [`DragLaw::rates`] is (the seed's laws: one
-/// square root), so the compiler can vectorise it; any law gives correct results.
+/// square root), so the compiler can vectorise it; any law gives correct results. See
+/// [`drag_steps_fast_dispatch`] for the same compiled for the CPU's SIMD width.
 #[inline(always)]
 pub fn drag_steps_fast<L: DragLaw + ?Sized>(
     law: &L,
     lanes: &Lanes,
     n: usize,
     dt: f64,
-    out: &mut [DragStep; BLOCK],
-    fast: &mut [bool; BLOCK],
+    out: &mut LaneSteps,
 ) {
     let n = n.min(BLOCK);
     for k in 0..n {
@@ -262,12 +320,59 @@ pub fn drag_steps_fast<L: DragLaw + ?Sized>(
         let y0 = DVec2::new(lanes.u_mid[k] - lanes.vx[k], -lanes.vz[k]);
         let a = DVec2::new(lanes.ax[k], lanes.az[k]);
         let w2 = y0.length_squared();
-        let r = law.rates(w2.sqrt(), &lanes.c[k]);
+        let c = GrainConstants([lanes.c[0][k], lanes.c[1][k], lanes.c[2][k], lanes.c[3][k]]);
+        let r = law.rates(w2.sqrt(), &c);
         let xp = r.slope * dt;
         let xo = r.phi * dt;
-        fast[k] = xp.max(xo) < FAST_PATH_X;
-        out[k] = ere(y0, w2, a, r, dt, e12_series(xp), e12_series(xo));
+        out.fast[k] = xp.max(xo) < FAST_PATH_X;
+        let st = ere(y0, w2, a, r, dt, e12_series(xp), e12_series(xo));
+        out.dv_x[k] = st.dv.x;
+        out.dv_z[k] = st.dv.y;
+        out.mean_x[k] = st.dv_mean.x;
+        out.mean_z[k] = st.dv_mean.y;
     }
+}
+
+/// [`drag_steps_fast`] compiled for the widest SIMD instruction set this CPU offers (AVX2 on
+/// x86-64 where present, else the baseline build), chosen at run time by
+/// [`pulp::Arch::dispatch`], so no `target-cpu` is needed. The bits are those of
+/// [`drag_steps_fast`] and of [`drag_step_in_profile`]: the lanes run the same operations in
+/// the same order, IEEE addition, multiplication, division and square root are exactly
+/// rounded in any register width, and Rust never fuses a multiply and an add by itself (FMA
+/// is available to the compiler here but not used without an explicit `mul_add`).
+/// The detection ([`pulp::Arch::new`]) is cached by the standard library: a few loads per
+/// call, against some 400 ns for a full block.
+#[inline]
+pub fn drag_steps_fast_dispatch<L: DragLaw + ?Sized>(
+    law: &L,
+    lanes: &Lanes,
+    n: usize,
+    dt: f64,
+    out: &mut LaneSteps,
+) {
+    struct Kernel<'a, L: ?Sized> {
+        law: &'a L,
+        lanes: &'a Lanes,
+        n: usize,
+        dt: f64,
+        out: &'a mut LaneSteps,
+    }
+    impl<L: DragLaw + ?Sized> pulp::WithSimd for Kernel<'_, L> {
+        type Output = ();
+        // inlined into pulp's per-instruction-set entry points (a closure is not: its
+        // `call_once` shim stays a baseline-compiled function)
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) {
+            drag_steps_fast(self.law, self.lanes, self.n, self.dt, self.out)
+        }
+    }
+    pulp::Arch::new().dispatch(Kernel {
+        law,
+        lanes,
+        n,
+        dt,
+        out,
+    })
 }
 
 /// One ERE step with exact φ functions (any x).
