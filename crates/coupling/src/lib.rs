@@ -57,9 +57,8 @@ pub struct SampleView<'a> {
     pub fluid_velocity: Option<&'a [f64]>,
 }
 
-/// A user observer, called at every statistics sample (not in the hot loop). `Send`: the
-/// simulation it belongs to steps on the DEM's thread pool.
-pub trait Observer: Send {
+/// A user observer, called at every statistics sample (not in the hot loop).
+pub trait Observer {
     /// One sample.
     fn on_sample(&mut self, _view: &SampleView<'_>) {}
 }

@@ -1,282 +1,31 @@
 //! The coupled DEM–RANS simulation, generic over drag law, contact model and closure.
+//!
+//! This module holds the simulation and its step loop (construction, the stretch of DEM
+//! steps between fluid updates, the event loop of samples, reports, snapshots and
+//! checkpoints); [`fluid`] the fluid part and its exchange with the grains; [`control`] the
+//! run's schedule, records and callbacks; [`stats`] the statistics sampled along a run and
+//! the averages drawn from them.
+
+mod control;
+mod fluid;
+mod stats;
+
+pub use control::{Clock, Control, ErrorRecord, Phase, StopReason};
+pub use fluid::FluidPart;
+pub use stats::{FLIGHT_HEIGHT, FlightSums, Stats};
 
 use std::time::Instant;
 
-use serde::Serialize;
-
-use saltus_analysis::stats::{
-    GrainSample, ProfileAccumulator, TransportQuantities, batch_means_converged,
-};
+use saltus_analysis::stats::{ProfileAccumulator, batch_means_converged};
 use saltus_dem_core::bed::Uniform;
-use saltus_dem_core::{ContactModel, DVec2, Dem, DemParams, GRAIN_CHUNK, Grains, Gravity};
+use saltus_dem_core::{ContactModel, DVec2, Dem, DemParams, GRAIN_CHUNK, Gravity};
 use saltus_drag_laws::{DragLaw, Fluid};
-use saltus_fluid_rans::{
-    Column, ColumnParams, Exchange, GridSpec, MIN_FLUID_FRACTION, MomentumForm, TurbulenceClosure,
-};
+use saltus_fluid_rans::{Column, ColumnParams, GridSpec, TurbulenceClosure};
 
-use crate::forces::{
-    ExchangeBuffers, FluidForce, SLAB_DEPTH, VelocityTable, drag_constants, project_exchange,
-};
+use crate::forces::{ExchangeBuffers, FluidForce, SLAB_DEPTH, VelocityTable, drag_constants};
 use crate::scene::{BedSource, Coupling, Resolved, Scene};
-use crate::window::{self, Block, FluidSums, Stationarity};
-use crate::{CouplingError, Observer, SampleView};
-
-/// The fluid part of a simulation.
-#[derive(Debug)]
-pub struct FluidPart<D: DragLaw, T: TurbulenceClosure> {
-    /// Drag law.
-    pub law: D,
-    /// The fluid column.
-    pub column: Column<T>,
-    /// Coupling mode.
-    pub coupling: Coupling,
-    /// DEM steps per fluid update.
-    pub every: u32,
-    /// Fluid density and viscosity (internal units).
-    pub fluid: Fluid,
-    /// Exchange buffers of the last update.
-    pub buffers: ExchangeBuffers,
-    /// The fluid velocity tabulated for the grains (refreshed at every fluid update).
-    pub table: VelocityTable,
-    /// DEM steps since the last fluid update.
-    pub steps_since_update: u32,
-}
-
-fn add_into(sum: &mut [f64], x: &[f64]) {
-    for (a, b) in sum.iter_mut().zip(x) {
-        *a += b;
-    }
-}
-
-impl<D: DragLaw, T: TurbulenceClosure> FluidPart<D, T> {
-    /// Projects the grains' drag impulses `impulse` (accumulated over `interval`, with the
-    /// fluid at `u_old`) onto the cells and advances the column by `dt` with that implicit
-    /// exchange.
-    #[allow(clippy::too_many_arguments)]
-    fn exchange_step(
-        &mut self,
-        grains: &Grains,
-        impulse: &[DVec2],
-        u_old: &[f64],
-        interval: f64,
-        dt: f64,
-        tau: f64,
-        length: f64,
-    ) -> Result<(), CouplingError> {
-        project_exchange(
-            grains,
-            impulse,
-            &self.law,
-            self.fluid,
-            u_old,
-            self.column.grid(),
-            interval,
-            length,
-            &mut self.buffers,
-        );
-        let x = Exchange {
-            phi: &self.buffers.phi,
-            force: &self.buffers.force,
-            beta: &self.buffers.beta,
-        };
-        self.column.advance(dt, tau, Some(&x))?;
-        self.refresh_table();
-        Ok(())
-    }
-
-    /// Tabulates the current fluid velocity for the grains.
-    pub fn refresh_table(&mut self) {
-        self.table
-            .update(self.column.grid(), self.column.velocity());
-    }
-
-    /// Adds the state after a fluid update over `interval` to the time sums `sums`; `u_old`
-    /// is the velocity before a two-way update (its momentum change goes into
-    /// `accel`), `None` without feedback.
-    fn accumulate(&self, sums: &mut FluidSums, u_old: Option<&[f64]>, interval: f64) {
-        add_into(&mut sums.tau_f, &self.column.fluid_stress());
-        add_into(&mut sums.force, &self.buffers.force);
-        add_into(&mut sums.phi, &self.buffers.phi);
-        add_into(&mut sums.u, self.column.velocity());
-        if let Some(u_old) = u_old {
-            let rho_f = self.fluid.density;
-            let conservative = self.column.params().form == MomentumForm::Conservative;
-            let u = self.column.velocity();
-            for (c, uo) in u_old.iter().enumerate() {
-                let eps = (1.0 - self.buffers.phi[c]).max(MIN_FLUID_FRACTION);
-                let inertia = if conservative { rho_f * eps } else { rho_f };
-                sums.accel[c] += (inertia / interval + self.buffers.beta[c]) * (u[c] - uo);
-            }
-        }
-        sums.samples += 1;
-    }
-}
-
-/// Run phase.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Phase {
-    /// Before averaging.
-    SpinUp,
-    /// Collecting statistics.
-    Averaging,
-    /// Finished.
-    Done,
-}
-
-/// One error-versus-run-time record.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct ErrorRecord {
-    /// Simulated time (√(d/g̃)).
-    pub time: f64,
-    /// Averaging time so far (√(d/g̃)).
-    pub averaged: f64,
-    /// Wall-clock seconds since the run began (including earlier segments of a resumed run).
-    pub wall: f64,
-    /// Samples so far.
-    pub samples: usize,
-    /// Running mean of Q (ρp d √(g̃d)) and its standard error.
-    pub q: (f64, f64),
-    /// Running mean of τ_g(0) (ρp g̃ d) and its standard error.
-    pub tau_g0: (f64, f64),
-    /// Running mean of M0 (ρp d) and its standard error.
-    pub m0: (f64, f64),
-    /// Instantaneous Q now (ρp d √(g̃d)), also during spin-up.
-    pub q_now: f64,
-}
-
-/// Statistics of a run.
-#[derive(Debug, Clone)]
-pub struct Stats {
-    /// The averaging window in blocks of one report interval (time sums of the grains'
-    /// profiles and of the fluid): see [`crate::window`].
-    pub blocks: Vec<Block>,
-    /// An empty profile accumulator with the run's bins (the template of new blocks).
-    pub empty_profile: ProfileAccumulator,
-    /// Fluid cells (0 without a fluid).
-    pub fluid_cells: usize,
-    /// Sample times.
-    pub t: Vec<f64>,
-    /// Instantaneous Q per sample.
-    pub q: Vec<f64>,
-    /// Instantaneous τ_g at the current bed-surface estimate.
-    pub tau_g0: Vec<f64>,
-    /// Instantaneous M0 above the current bed-surface estimate.
-    pub m0: Vec<f64>,
-    /// Grains in flight per sample (centre more than [`FLIGHT_HEIGHT`] above the bed-surface
-    /// estimate).
-    pub in_flight: Vec<f64>,
-    /// Mean speed |v| of the mobile grains per sample (√(g̃d)): whether a bed is at rest.
-    pub mean_speed: Vec<f64>,
-    /// Flight statistics for the mean hop length.
-    pub flight: FlightSums,
-    /// Current bed-surface estimate (d).
-    pub bed_surface: f64,
-    /// Error-versus-run-time records.
-    pub records: Vec<ErrorRecord>,
-}
-
-/// A grain counts as in flight when its centre is this far above the bed surface (d): clear
-/// of the surface grains it would otherwise roll over.
-pub const FLIGHT_HEIGHT: f64 = 1.0;
-
-/// Sums behind the mean hop length: the distance flown by grains in flight (Σ v_x Δt over the
-/// samples) and the number of take-offs (a grain in flight at a sample that was not at the
-/// previous one). Mean hop length = distance / take-offs.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct FlightSums {
-    /// Σ over samples and grains in flight of v_x × sample interval (d).
-    pub distance: f64,
-    /// Take-offs counted.
-    pub takeoffs: u64,
-    /// Per grain id: in flight at the last sample.
-    pub flying: Vec<bool>,
-}
-
-impl Stats {
-    /// Starts a new block of the averaging window at time `t`.
-    pub fn start_block(&mut self, t: f64) {
-        self.blocks.push(Block {
-            t_start: t,
-            profile: self.empty_profile.clone(),
-            fluid: FluidSums::new(self.fluid_cells),
-        });
-    }
-
-    /// All blocks merged (the whole window so far).
-    pub fn merged_all(&self) -> Option<(ProfileAccumulator, FluidSums)> {
-        window::merged(&self.blocks, 0)
-    }
-}
-
-/// Schedule of a run.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Clock {
-    /// Phase.
-    pub phase: Phase,
-    /// When averaging starts.
-    pub t_average: f64,
-    /// When the run ends at the latest.
-    pub t_end: f64,
-    /// Next statistics sample.
-    pub next_sample: f64,
-    /// Next report.
-    pub next_report: f64,
-    /// Next VTK snapshot.
-    pub next_snapshot: f64,
-    /// Next simulated-time checkpoint.
-    pub next_checkpoint: f64,
-    /// Snapshots written.
-    pub snapshots: u64,
-    /// Wall seconds of earlier segments (resumed runs).
-    pub wall_before: f64,
-}
-
-/// Why a run stopped.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum StopReason {
-    /// Still running (intermediate outputs written at a checkpoint).
-    Running,
-    /// Averaging duration reached.
-    Duration,
-    /// Target error reached.
-    TargetError,
-    /// Wall-clock limit reached.
-    WallClock,
-    /// Stopped by the caller.
-    Interrupted,
-    /// Numerical instability (what, where, when).
-    Unstable(String),
-}
-
-/// Callbacks of a running simulation (progress, outputs); all have no-op defaults.
-pub trait Control {
-    /// After each report interval.
-    fn report(&mut self, _rec: &ErrorRecord, _phase: Phase, _t_end: f64) {}
-    /// A snapshot is due at simulated time `t`.
-    fn snapshot(&mut self, _index: u64, _t: f64, _grains: &Grains) -> Result<(), CouplingError> {
-        Ok(())
-    }
-    /// Whether a checkpoint should be written now (called at fluid-update boundaries).
-    fn checkpoint_due(&mut self, _wall: f64) -> bool {
-        false
-    }
-    /// Write a checkpoint of these bytes; `report` is the run so far (for outputs).
-    fn checkpoint(
-        &mut self,
-        _bytes: &[u8],
-        _report: &crate::output::RunReport,
-    ) -> Result<(), CouplingError> {
-        Ok(())
-    }
-    /// Return true to stop the run at the next event.
-    fn interrupted(&self) -> bool {
-        false
-    }
-}
-
-impl Control for () {}
+use crate::window::Block;
+use crate::{CouplingError, Observer};
 
 /// The coupled simulation.
 pub struct Simulation<D: DragLaw, C: ContactModel, T: TurbulenceClosure> {
@@ -613,170 +362,19 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
     /// The whole stretch runs on the DEM's pool, entered once here: the DEM runs between
     /// fluid updates and the updates themselves then stay on its threads without a hand-off
     /// each (on one thread that hand-off, a wake-up of the pool's worker per fluid update,
-    /// was about a tenth of a small coupled run).
+    /// cost about 7 % of the default scene's run: `saltus bench coupled --threads 1`).
     fn advance(&mut self, steps: u64) -> Result<(), CouplingError> {
-        match self.dem.pool() {
-            Some(pool) => pool.install(|| self.advance_here(steps)),
-            None => self.advance_here(steps),
-        }
-    }
-
-    fn advance_here(&mut self, mut steps: u64) -> Result<(), CouplingError> {
-        let length = self.scene.domain.length;
-        let tau = self.resolved.tau();
-        let averaging = self.clock.phase == Phase::Averaging;
-        while steps > 0 {
-            match self.fluid.as_mut() {
-                None => {
-                    self.dem.run(steps, &Gravity::default())?;
-                    steps = 0;
-                }
-                Some(f) => {
-                    let left = (f.every - f.steps_since_update) as u64;
-                    let n = left.min(steps);
-                    {
-                        let ext = FluidForce {
-                            law: &f.law,
-                            table: &f.table,
-                        };
-                        self.dem.run(n, &ext)?;
-                    }
-                    f.steps_since_update += n as u32;
-                    steps -= n;
-                    if f.steps_since_update == f.every {
-                        f.steps_since_update = 0;
-                        let interval = f.every as f64 * self.dem.dt();
-                        let acc = self.dem.take_external_accumulator();
-                        let u_old = if f.coupling == Coupling::TwoWay {
-                            let u = f.column.velocity().to_vec();
-                            let g = self.dem.grains();
-                            // on the run's threads (a one-thread run stays on one thread)
-                            self.dem.install(|| {
-                                f.exchange_step(g, &acc, &u, interval, interval, tau, length)
-                            })?;
-                            Some(u)
-                        } else {
-                            None
-                        };
-                        if averaging && let Some(b) = self.stats.blocks.last_mut() {
-                            f.accumulate(&mut b.fluid, u_old.as_deref(), interval);
-                        }
-                    }
-                }
-            }
-        }
-        Ok(())
-    }
-
-    /// Takes one statistics sample of the current (complete) state.
-    fn sample(&mut self) {
-        let g = self.dem.grains();
-        let area = self.scene.domain.length * SLAB_DEPTH;
-        let has_fluid = self.fluid.is_some();
-        // the drag acceleration of every grain at this instant (zero without a fluid)
-        let drag: Vec<DVec2> = match &self.fluid {
-            Some(f) => (0..g.len())
-                .map(|i| {
-                    crate::forces::drag_acceleration(
-                        &f.law, &f.table, &g.ext[i], g.pos[i], g.vel[i],
-                    )
-                })
-                .collect(),
-            None => vec![DVec2::ZERO; g.len()],
+        let run = Stretch {
+            length: self.scene.domain.length,
+            tau: self.resolved.tau(),
+            averaging: self.clock.phase == Phase::Averaging,
         };
-        let samples = (0..g.len())
-            .filter(|&i| !g.is_glued(i))
-            .map(|i| GrainSample {
-                z: g.pos[i].y,
-                mass: g.mass[i],
-                vel: [g.vel[i].x, g.vel[i].y],
-                acc: [drag[i].x, drag[i].y - 1.0],
-            });
-        if let Some(b) = self.stats.blocks.last_mut() {
-            b.profile.add_sample(samples);
+        // only the parts the stretch touches cross to the pool (observers need not be Send)
+        let (dem, fluid, blocks) = (&mut self.dem, &mut self.fluid, &mut self.stats.blocks);
+        match dem.pool() {
+            Some(pool) => pool.install(|| run.advance(dem, fluid, blocks, steps)),
+            None => run.advance(dem, fluid, blocks, steps),
         }
-        // instantaneous scalars about the current bed-surface estimate
-        let zs = self.stats.bed_surface;
-        let (mut tg, mut m0) = (0.0, 0.0);
-        let mut flying = 0usize;
-        let fl = &mut self.stats.flight;
-        if fl.flying.is_empty() {
-            let ids = g.id.iter().copied().max().map_or(0, |m| m as usize + 1);
-            fl.flying = vec![false; ids];
-        }
-        let every = self.scene.time.sample_every;
-        for i in 0..g.len() {
-            if g.is_glued(i) || g.pos[i].y < zs {
-                continue;
-            }
-            m0 += g.mass[i];
-            if has_fluid {
-                tg += g.mass[i] * drag[i].x;
-            }
-        }
-        for i in 0..g.len() {
-            let up = !g.is_glued(i) && g.pos[i].y > zs + FLIGHT_HEIGHT;
-            let id = g.id[i] as usize;
-            if up {
-                flying += 1;
-                fl.distance += g.vel[i].x * every;
-                if !fl.flying[id] {
-                    fl.takeoffs += 1;
-                }
-            }
-            fl.flying[id] = up;
-        }
-        self.stats.t.push(self.dem.time());
-        self.stats.q.push(self.q_now());
-        self.stats.tau_g0.push(tg / area);
-        self.stats.m0.push(m0 / area);
-        self.stats.in_flight.push(flying as f64);
-        let (n, sum) = (0..g.len())
-            .filter(|&i| !g.is_glued(i))
-            .fold((0usize, 0.0), |(n, s), i| (n + 1, s + g.vel[i].length()));
-        self.stats
-            .mean_speed
-            .push(if n > 0 { sum / n as f64 } else { 0.0 });
-        let view = SampleView {
-            time: self.dem.time(),
-            grains: self.dem.grains(),
-            fluid_velocity: self.fluid.as_ref().map(|f| f.column.velocity()),
-        };
-        for o in &mut self.observers {
-            o.on_sample(&view);
-        }
-    }
-
-    /// Refreshes the bed-surface estimate from the accumulated profiles.
-    fn update_bed_surface(&mut self) {
-        if let Some((p, _)) = self.stats.merged_all()
-            && p.samples >= 4
-        {
-            self.stats.bed_surface = p.profiles().bed_surface();
-        }
-    }
-
-    /// The start of stationarity of Q detected over the averaging window so far, mapped onto
-    /// the blocks, with the estimates over the part kept (`None` before 16 samples).
-    pub fn stationarity(&self) -> Option<Stationarity> {
-        let s = &self.stats;
-        Stationarity::detect(&s.blocks, &s.t, &s.q, &s.tau_g0, &s.m0)
-    }
-
-    /// The first block of the averaging window that the reported averages use: the one at the
-    /// detected start of stationarity, or the first when there is none yet.
-    fn first_kept_block(&self) -> usize {
-        self.stationarity().map_or(0, |st| st.first_block)
-    }
-
-    /// Instantaneous transport rate Σ m v_x / (L W) of the mobile grains (ρp d √(g̃d)).
-    pub fn q_now(&self) -> f64 {
-        let g = self.dem.grains();
-        let q: f64 = (0..g.len())
-            .filter(|&i| !g.is_glued(i))
-            .map(|i| g.mass[i] * g.vel[i].x)
-            .sum();
-        q / (self.scene.domain.length * SLAB_DEPTH)
     }
 
     /// Advances exactly `steps` DEM steps (with the fluid updates they contain) without
@@ -944,59 +542,68 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
             }
         }
     }
+}
 
-    /// The transport quantities from the averaged profiles (internal units).
-    ///
-    /// Averaged over the blocks from the detected start of stationarity on.
-    pub fn quantities(&self) -> Option<TransportQuantities> {
-        let (acc, _) = window::merged(&self.stats.blocks, self.first_kept_block())?;
-        if acc.samples == 0 {
-            return None;
-        }
-        let p = acc.profiles();
-        Some(p.quantities(p.bed_surface()))
-    }
+/// The constants of a stretch of steps between two events of the run loop.
+struct Stretch {
+    length: f64,
+    tau: f64,
+    averaging: bool,
+}
 
-    /// Largest relative deviation of τ_f + τ_g from τ over the faces below the top,
-    /// with τ_f the time-averaged fluid stress and τ_g the time-averaged grain-borne
-    /// stress of the exchange (∫_z^H F dz′), over the averaging window: the steady momentum
-    /// balance (None without averaged fluid updates or with one-way coupling). It mixes
-    /// two things: unsteadiness (the fluid still gaining or losing momentum over the
-    /// window, see [`Simulation::momentum_residual`]) and any inconsistency of the exchange.
-    pub fn momentum_balance(&self) -> Option<(f64, f64)> {
-        self.balance_with(false)
-    }
-
-    /// Like [`Simulation::momentum_balance`] with the fluid's own momentum change over the
-    /// window added back (τ_f + τ_g + ∫_z^H ρf(1−φ)∂u/∂t dz′ − τ): what remains measures
-    /// the consistency of the two-way exchange (the fluid receives exactly minus what the
-    /// grains get) and the Newton linearisation of the fluid stress, not steadiness.
-    pub fn momentum_residual(&self) -> Option<(f64, f64)> {
-        self.balance_with(true)
-    }
-
-    fn balance_with(&self, inertia: bool) -> Option<(f64, f64)> {
-        let f = self.fluid.as_ref()?;
-        let (_, sums) = window::merged(&self.stats.blocks, self.first_kept_block())?;
-        if sums.samples == 0 || f.coupling != Coupling::TwoWay {
-            return None;
-        }
-        let n = f.column.grid().len();
-        let w = f.column.grid().widths();
-        let tau = self.resolved.tau();
-        let inv = 1.0 / sums.samples as f64;
-        let mut tg = 0.0;
-        let mut worst: (f64, f64) = (0.0, 0.0);
-        for i in (0..n).rev() {
-            tg += sums.force[i] * inv * w[i];
-            if inertia {
-                tg += sums.accel[i] * inv * w[i];
+impl Stretch {
+    /// Advances `steps` DEM steps, updating the fluid every `fluid_every` steps (and adding
+    /// each update to the current block of the averaging window when averaging).
+    fn advance<D: DragLaw, C: ContactModel, T: TurbulenceClosure>(
+        &self,
+        dem: &mut Dem<C>,
+        fluid: &mut Option<FluidPart<D, T>>,
+        blocks: &mut [Block],
+        mut steps: u64,
+    ) -> Result<(), CouplingError> {
+        let (length, tau) = (self.length, self.tau);
+        while steps > 0 {
+            match fluid.as_mut() {
+                None => {
+                    dem.run(steps, &Gravity::default())?;
+                    steps = 0;
+                }
+                Some(f) => {
+                    let left = (f.every - f.steps_since_update) as u64;
+                    let n = left.min(steps);
+                    {
+                        let ext = FluidForce {
+                            law: &f.law,
+                            table: &f.table,
+                        };
+                        dem.run(n, &ext)?;
+                    }
+                    f.steps_since_update += n as u32;
+                    steps -= n;
+                    if f.steps_since_update == f.every {
+                        f.steps_since_update = 0;
+                        let interval = f.every as f64 * dem.dt();
+                        let acc = dem.take_external_accumulator();
+                        let u_old = if f.coupling == Coupling::TwoWay {
+                            let u = f.column.velocity().to_vec();
+                            let g = dem.grains();
+                            // on the run's threads (a one-thread run stays on one thread)
+                            dem.install(|| {
+                                f.exchange_step(g, &acc, &u, interval, interval, tau, length)
+                            })?;
+                            Some(u)
+                        } else {
+                            None
+                        };
+                        if self.averaging
+                            && let Some(b) = blocks.last_mut()
+                        {
+                            f.accumulate(&mut b.fluid, u_old.as_deref(), interval);
+                        }
+                    }
+                }
             }
-            let dev = ((sums.tau_f[i] * inv + tg) - tau).abs() / tau;
-            if dev > worst.0 {
-                worst = (dev, f.column.grid().faces()[i]);
-            }
         }
-        Some(worst)
+        Ok(())
     }
 }

@@ -16,13 +16,21 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use serde_json::json;
 
 use saltus_coupling::output::{Provenance, RunReport, write_all, write_snapshot};
 use saltus_coupling::{
     BuildControl, BuildOptions, Built, Control, CouplingError, DEFAULT_SCENE, ErrorRecord, Phase,
     Scene, StopReason,
 };
+
+mod dir;
+mod summary;
+
+use dir::{
+    RUN_MARKERS, Status, check_not_running, clear_run, recorded_state, resumed_snapshots,
+    write_bytes, write_scene_file,
+};
+use summary::print_summary;
 
 /// Exit code of a finished run.
 pub const EXIT_FINISHED: i32 = 0;
@@ -34,32 +42,6 @@ pub const EXIT_USAGE: i32 = 2;
 pub const EXIT_UNSTABLE: i32 = 3;
 /// Exit code of a run stopped resumably (wall clock, `--until`, SIGINT, SIGTERM).
 pub const EXIT_INTERRUPTED: i32 = 4;
-
-/// Files whose presence means a directory already holds a run.
-const RUN_MARKERS: [&str; 5] = [
-    "summary.json",
-    "checkpoint.bin",
-    "bed_checkpoint.bin",
-    "status.json",
-    "snapshots",
-];
-
-/// Everything `saltus run` writes into a run directory (what `--force` deletes).
-const RUN_OUTPUTS: [&str; 13] = [
-    "scene.ron",
-    "summary.json",
-    "status.json",
-    "checkpoint.bin",
-    "bed_checkpoint.bin",
-    "timeseries.csv",
-    "error_vs_time.csv",
-    "profiles.csv",
-    "fluid.csv",
-    "profiles.png",
-    "q_error.png",
-    "grains.pvd",
-    "snapshots",
-];
 
 /// Arguments of `saltus run`.
 #[derive(Debug, Args)]
@@ -135,85 +117,6 @@ impl Signals {
     }
 }
 
-fn unix_now() -> f64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
-}
-
-fn hostname() -> String {
-    let read = |p: &str| {
-        std::fs::read_to_string(p)
-            .ok()
-            .map(|s| s.trim().to_string())
-    };
-    read("/proc/sys/kernel/hostname")
-        .or_else(|| read("/etc/hostname"))
-        .or_else(|| std::env::var("HOSTNAME").ok())
-        .or_else(|| std::env::var("COMPUTERNAME").ok())
-        .filter(|h| !h.is_empty())
-        .unwrap_or_else(|| "unknown".into())
-}
-
-/// `status.json` of a run directory.
-struct Status {
-    path: PathBuf,
-    host: String,
-}
-
-impl Status {
-    fn new(dir: &Path) -> Self {
-        Status {
-            path: dir.join("status.json"),
-            host: hostname(),
-        }
-    }
-    fn write(&self, state: &str, reason: &str, sim_time: f64) -> Result<()> {
-        let v = json!({
-            "state": state,
-            "reason": reason,
-            "sim_time": if sim_time.is_finite() { sim_time } else { 0.0 },
-            "sim_time_unit": "sqrt(d/g~)",
-            "updated_unix": unix_now(),
-            "pid": std::process::id(),
-            "host": self.host,
-            "saltus_version": env!("CARGO_PKG_VERSION"),
-        });
-        saltus_units::fs::write_atomic(&self.path, format!("{v:#}\n").as_bytes())?;
-        Ok(())
-    }
-}
-
-/// The state a run directory records: status.json's, else summary.json's "status".
-fn recorded_state(dir: &Path) -> Option<(String, serde_json::Value)> {
-    let read = |name: &str| -> Option<serde_json::Value> {
-        serde_json::from_str(&std::fs::read_to_string(dir.join(name)).ok()?).ok()
-    };
-    if let Some(v) = read("status.json")
-        && let Some(s) = v["state"].as_str()
-    {
-        return Some((s.to_string(), v.clone()));
-    }
-    let v = read("summary.json")?;
-    Some((v["status"].as_str()?.to_string(), v))
-}
-
-/// Refuses to work on a run that another live process on this machine is working on.
-fn check_not_running(dir: &Path, status: &serde_json::Value, scene: &Scene) -> Result<()> {
-    let pid = status["pid"].as_u64().unwrap_or(0);
-    let same_host = status["host"].as_str() == Some(hostname().as_str());
-    let age = unix_now() - status["updated_unix"].as_f64().unwrap_or(0.0);
-    let fresh = age < 3.0 * scene.outputs.checkpoint_every + 60.0;
-    let alive = Path::new(&format!("/proc/{pid}")).exists();
-    if same_host && fresh && alive && pid != u64::from(std::process::id()) {
-        bail!(
-            "{}: a saltus process (pid {pid}) is running this run (status.json updated {age:.0} s ago); stop it before resuming",
-            dir.display()
-        );
-    }
-    Ok(())
-}
-
 fn read_scene(path: &Path) -> Result<Scene> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
@@ -232,36 +135,6 @@ enum Plan {
         scene: Scene,
         bed_checkpoint: Option<Vec<u8>>,
     },
-}
-
-/// Deletes the outputs of the run in `dir` (only the files `saltus run` writes).
-fn clear_run(dir: &Path) -> Result<()> {
-    for name in RUN_OUTPUTS {
-        let p = dir.join(name);
-        if name == "snapshots" {
-            if p.is_dir() {
-                for e in std::fs::read_dir(&p)
-                    .with_context(|| format!("reading {}", p.display()))?
-                    .flatten()
-                {
-                    let n = e.file_name().to_string_lossy().into_owned();
-                    if n.starts_with("grains_") && n.ends_with(".vtp")
-                        || n.starts_with(saltus_units::fs::TEMP_PREFIX)
-                    {
-                        std::fs::remove_file(e.path())
-                            .with_context(|| format!("removing {}", e.path().display()))?;
-                    }
-                }
-                // left in place if it holds files of the user's
-                let _ = std::fs::remove_dir(&p);
-            }
-        } else if p.is_file() {
-            std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
-        }
-    }
-    saltus_units::fs::remove_stale_temporaries(dir);
-    saltus_units::fs::sync_dir(dir);
-    Ok(())
 }
 
 /// Runs `saltus run`; returns the exit code (errors: 1, printed by the caller).
@@ -408,13 +281,6 @@ impl BuildControl for Preparing<'_> {
     fn interrupted(&self) -> bool {
         self.signals.received().is_some()
     }
-}
-
-fn write_bytes(path: &Path, bytes: &[u8]) -> Result<(), CouplingError> {
-    saltus_units::fs::write_atomic(path, bytes).map_err(|e| CouplingError::Io {
-        path: e.path.display().to_string(),
-        reason: e.reason,
-    })
 }
 
 fn execute(
@@ -634,34 +500,6 @@ fn prepare(
     Ok(built)
 }
 
-/// scene.ron of a new run: the resolved scene with its provenance.
-fn write_scene_file(dir: &Path, scene: &Scene, prov: &Provenance) -> Result<()> {
-    let res = scene.resolve()?;
-    let kn = res
-        .control
-        .kn
-        .map_or("none (continuum)".to_string(), |k| format!("{k:.4e}"));
-    let header = format!(
-        "// saltus {} (git {}), resolved scene of: {}\n// seed {}; resume with: saltus run --resume {}\n// condition in internal units (d = g~ = rho_p = 1): s = {:.6e}, Ga = {:.6e}, Theta = {:.6e}, Kn = {kn},\n//   u* = {:.6e} sqrt(g~ d), nu = {:.6e} sqrt(g~ d^3), rho_f = {:.6e} rho_p\n",
-        prov.version,
-        prov.git,
-        prov.command,
-        scene.seed,
-        dir.display(),
-        res.control.s,
-        res.control.ga,
-        res.theta,
-        res.ustar(),
-        res.nu(),
-        res.rho_f()
-    );
-    saltus_units::fs::write_atomic(
-        &dir.join("scene.ron"),
-        format!("{header}{}\n", scene.to_ron()).as_bytes(),
-    )?;
-    Ok(())
-}
-
 struct Cli<'a> {
     dir: PathBuf,
     bar: Option<ProgressBar>,
@@ -743,200 +581,4 @@ fn provenance() -> Provenance {
         git: env!("SALTUS_GIT_REV").into(),
         command: std::env::args().collect::<Vec<_>>().join(" "),
     }
-}
-
-fn stop_text(stop: &StopReason) -> &'static str {
-    match stop {
-        StopReason::Unstable(_) => "UNSTABLE",
-        StopReason::Duration => "finished",
-        StopReason::TargetError => "finished (target error reached)",
-        StopReason::WallClock => "stopped at the wall-clock limit",
-        StopReason::Interrupted => "stopped (--until or a signal)",
-        StopReason::Running => "running",
-    }
-}
-
-fn print_summary(report: &RunReport, stop: &StopReason, dir: &Path) {
-    let last = &report.last;
-    if let Some(q) = &report.quantities {
-        crate::outln!(
-            "saltus run: {} after {:.1} sqrt(d/g~) ({:.0} s wall, {} samples)",
-            stop_text(stop),
-            report.time,
-            report.wall,
-            last.samples
-        );
-        let plus = saltus_units::internal::PlusConversion::new(&report.resolved.control);
-        let pm = |e: f64| {
-            if e.is_finite() {
-                format!("{e:.1e}")
-            } else {
-                "n/a".to_string()
-            }
-        };
-        let err = report.stationarity.as_ref().map_or(last.q.1, |st| st.q.1);
-        crate::outln!(
-            "  Q = {:.4e} +- {} rho_p d sqrt(g~ d)   (Q+ = {:.4e} +- {})",
-            q.q,
-            pm(err),
-            plus.mass_flux(q.q),
-            pm(plus.mass_flux(err))
-        );
-        if let Some(st) = &report.stationarity {
-            crate::outln!(
-                "  stationary from t = {:.1} sqrt(d/g~) (averages from the block at {:.1}: {} samples, {:.0} effectively independent){}",
-                st.t_detected,
-                st.t_kept,
-                st.samples_kept,
-                st.detection.n_eff,
-                if st.detection.stationary {
-                    String::new()
-                } else {
-                    format!(
-                        "\n  warning: NOT stationary: {}",
-                        st.detection.reason.as_deref().unwrap_or("")
-                    )
-                }
-            );
-        }
-        if let Some(line) = error_history(&report.records) {
-            crate::outln!("{line}");
-        }
-        crate::outln!(
-            "  tau_g(0) = {:.4e} rho_p g~ d (tau = {:.4e}), M0 = {:.4e} rho_p d, hop height {:.3} d -> {}",
-            q.tau_g0,
-            report.resolved.tau(),
-            q.m0,
-            q.hop_height,
-            saltus_analysis::stats::regime(q.hop_height)
-        );
-        if let Some((dev, z)) = report.balance {
-            crate::outln!(
-                "  momentum balance: max |tau_f + tau_g - tau|/tau = {:.2e} (at z = {:.2} d)",
-                dev,
-                z
-            );
-        }
-        if let Some((res, _)) = report.residual {
-            crate::outln!(
-                "    solver residual (the fluid's own momentum change added back; checks the solver, not the physics): {res:.2e}"
-            );
-        }
-        let c = &report.contact;
-        crate::outln!(
-            "  contacts: largest overlap {:.2e} d, impacts {} (peak overlap p99 {}), grains in flight {:.1}, intermittency {:.2}, mean hop {:.0} d (L = {:.0} d), top hits {}",
-            c.run_max_overlap,
-            c.impacts,
-            c.impact_peak_quantile(0.99)
-                .map_or("n/a".into(), |p| format!("{p:.2e} d")),
-            report.flight.mean_in_flight,
-            report.flight.intermittency,
-            report.flight.mean_hop_length,
-            report.scene.domain.length,
-            c.top_hits
-        );
-        for w in &report.warnings {
-            crate::outln!("  warning: {w}");
-        }
-        if last.samples < 2 {
-            crate::outln!(
-                "  note: {} statistics sample(s): no error estimate (time.sample_every = {}, averaging window {:.3} sqrt(d/g~))",
-                last.samples,
-                report.scene.time.sample_every,
-                (report.time - report.t_average).max(0.0)
-            );
-        }
-    } else {
-        crate::outln!(
-            "saltus run: {} before averaging started ({:.1} sqrt(d/g~))",
-            stop_text(stop),
-            report.time
-        );
-    }
-    crate::outln!("  outputs in {}", dir.display());
-    if *stop == StopReason::Interrupted || *stop == StopReason::WallClock {
-        crate::outln!("  continue with: saltus run --resume {}", dir.display());
-    }
-}
-
-/// The snapshot series a resumed run continues: the entries of its `grains.pvd` taken up
-/// to the checkpoint (a snapshot due at the checkpoint's time is taken before the
-/// checkpoint is written; later ones are written again, under the same names).
-fn resumed_snapshots(
-    dir: &Path,
-    resumed: bool,
-    sim: &dyn saltus_coupling::Runnable,
-) -> Vec<(f64, String)> {
-    let pvd = dir.join("grains.pvd");
-    if !resumed || !pvd.exists() {
-        return Vec::new();
-    }
-    let t = sim.report().time;
-    let kept: Vec<(f64, String)> = match saltus_analysis::vtk::read_pvd(&pvd) {
-        Ok(entries) => entries.into_iter().filter(|(s, _)| *s <= t).collect(),
-        Err(e) => {
-            eprintln!("warning: {e}; the snapshot series restarts at the checkpoint");
-            Vec::new()
-        }
-    };
-    // snapshots a killed run took after its checkpoint are taken again (same names); any
-    // others are stale
-    if let Ok(entries) = std::fs::read_dir(dir.join("snapshots")) {
-        for e in entries.flatten() {
-            let name = format!("snapshots/{}", e.file_name().to_string_lossy());
-            if name.ends_with(".vtp") && !kept.iter().any(|(_, k)| *k == name) {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
-    }
-    kept
-}
-
-/// How the relative error of Q fell with run time: the records nearest to a quarter, half
-/// and all of the averaging window (None before there are errors to show).
-fn error_history(records: &[saltus_coupling::ErrorRecord]) -> Option<String> {
-    let with_err: Vec<_> = records
-        .iter()
-        .filter(|r| r.q.0 != 0.0 && r.q.1.is_finite() && r.samples > 1)
-        .collect();
-    let total = with_err.last()?.averaged;
-    let mut parts = Vec::new();
-    let mut rel = Vec::new();
-    let mut last_index = usize::MAX;
-    for frac in [0.25, 0.5, 1.0] {
-        let k = with_err
-            .iter()
-            .enumerate()
-            .min_by(|a, b| {
-                let da = (a.1.averaged - frac * total).abs();
-                let db = (b.1.averaged - frac * total).abs();
-                da.total_cmp(&db)
-            })
-            .map(|(k, _)| k)?;
-        if k == last_index {
-            continue;
-        }
-        last_index = k;
-        let r = with_err[k];
-        rel.push(r.q.1 / r.q.0.abs());
-        parts.push(format!(
-            "{:.1} % after {:.0} sqrt(d/g~) ({:.0} s wall)",
-            100.0 * r.q.1 / r.q.0.abs(),
-            r.averaged,
-            r.wall
-        ));
-    }
-    // With independent batches the error falls as 1/sqrt(t), by 0.71 from half the window
-    // to all of it; if it did not fall, the correlation time is comparable to the window.
-    let warn = match rel.as_slice() {
-        [.., half, full] if full > &(0.9 * half) => {
-            "\n  warning: the error of Q did not fall over the second half of the window: \
-             correlations as long as the window, treat the error as a lower bound and run longer"
-        }
-        _ => "",
-    };
-    Some(format!(
-        "  error of Q against averaging time: {} (error_vs_time.csv){warn}",
-        parts.join(", ")
-    ))
 }
