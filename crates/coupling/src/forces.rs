@@ -152,9 +152,10 @@ impl<D: DragLaw> ExternalForce for FluidForce<'_, D> {
         }
     }
 
-    /// The block in lanes ([`drag_steps_fast`]): the fluid velocities looked up per grain,
-    /// then the fast path of all grains at once; a grain whose step is stiff
-    /// (x ≥ `FAST_PATH_X`) is redone by [`FluidForce::flow`]. Bitwise what `flow` gives.
+    /// The block in lanes ([`drag_steps_fast_dispatch`]: AVX2 where the CPU has it): the
+    /// fluid velocities looked up per grain, then the fast path of all grains at once; a
+    /// grain whose step is stiff (x ≥ `FAST_PATH_X`) is redone by [`FluidForce::flow`].
+    /// Bitwise what `flow` gives for finite results.
     #[inline]
     fn flow_block(&self, grains: &[GrainRef], a: &[DVec2], dt: f64, out: &mut [Flow]) {
         let mut lanes = Lanes::default();

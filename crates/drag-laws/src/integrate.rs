@@ -333,15 +333,20 @@ pub fn drag_steps_fast<L: DragLaw + ?Sized>(
     }
 }
 
-/// [`drag_steps_fast`] compiled for the widest SIMD instruction set this CPU offers (AVX2 on
-/// x86-64 where present, else the baseline build), chosen at run time by
-/// [`pulp::Arch::dispatch`], so no `target-cpu` is needed. The bits are those of
-/// [`drag_steps_fast`] and of [`drag_step_in_profile`]: the lanes run the same operations in
-/// the same order, IEEE addition, multiplication, division and square root are exactly
-/// rounded in any register width, and Rust never fuses a multiply and an add by itself (FMA
-/// is available to the compiler here but not used without an explicit `mul_add`).
-/// The detection ([`pulp::Arch::new`]) is cached by the standard library: a few loads per
-/// call, against some 400 ns for a full block.
+/// [`drag_steps_fast`] compiled for AVX2 (pulp's `x86-v3` level: AVX2 with FMA) where the
+/// CPU has it, else the baseline build, chosen at run time by [`pulp::Arch::dispatch`], so
+/// no `target-cpu` is needed. (AVX-512, pulp's `x86-v4`, is left out: it needs Rust 1.89,
+/// above the workspace's 1.88, for another ~11 % on this kernel.) The bits of every finite
+/// result are those of [`drag_steps_fast`] in the baseline build and of
+/// [`drag_step_in_profile`]: the lanes run the same operations in the same order, IEEE
+/// addition, multiplication, division and square root are exactly rounded in any register
+/// width, the rounding mode and denormal flags are left alone, and Rust never fuses a
+/// multiply and an add by itself (FMA is available to the compiler here but not used
+/// without an explicit `mul_add`). A NaN's sign and payload may differ. Checked by the
+/// drag-laws tests `block_kernel_*` (baseline, AVX2 and dispatch compared lane by lane).
+///
+/// The detection is cached by pulp (a static read per call, against some 300 ns for a
+/// full block).
 #[inline]
 pub fn drag_steps_fast_dispatch<L: DragLaw + ?Sized>(
     law: &L,

@@ -406,3 +406,160 @@ fn default_rates_of_a_plain_law_agree() {
     );
     assert!((s1.dv - s2.dv).length() < 1e-6 * s1.dv.length());
 }
+
+// ---- the block kernel in lanes, baseline against AVX2 -----------------------------------
+
+use saltus_drag_laws::integrate::{
+    BLOCK, LaneSteps, Lanes, drag_step_in_profile, drag_steps_fast, drag_steps_fast_dispatch,
+};
+
+/// `drag_steps_fast` as an operation pulp compiles for a given instruction set.
+struct Block<'a> {
+    law: &'a PaperForm,
+    lanes: &'a Lanes,
+    n: usize,
+    dt: f64,
+    out: &'a mut LaneSteps,
+}
+
+impl pulp::WithSimd for Block<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        drag_steps_fast(self.law, self.lanes, self.n, self.dt, self.out)
+    }
+}
+
+/// The block kernel's results on every lane (all four components and the fast flag) as
+/// bits, NaN as one value (its sign and payload are free).
+fn lane_bits(s: &LaneSteps, n: usize) -> Vec<[u64; 5]> {
+    let b = |x: f64| if x.is_nan() { u64::MAX } else { x.to_bits() };
+    (0..n)
+        .map(|k| {
+            [
+                b(s.dv_x[k]),
+                b(s.dv_z[k]),
+                b(s.mean_x[k]),
+                b(s.mean_z[k]),
+                s.fast[k] as u64,
+            ]
+        })
+        .collect()
+}
+
+/// One block on the baseline build (`pulp::Scalar`), on AVX2 (`pulp::x86::V3`, where this
+/// CPU has it) and through the run-time dispatch; returns the baseline result and whether
+/// the AVX2 build was compared.
+fn three_ways(law: &PaperForm, lanes: &Lanes, n: usize, dt: f64) -> (LaneSteps, bool) {
+    let mut base = LaneSteps::default();
+    pulp::Simd::vectorize(
+        pulp::Scalar::new(),
+        Block {
+            law,
+            lanes,
+            n,
+            dt,
+            out: &mut base,
+        },
+    );
+    let mut disp = LaneSteps::default();
+    drag_steps_fast_dispatch(law, lanes, n, dt, &mut disp);
+    assert_eq!(
+        lane_bits(&base, n),
+        lane_bits(&disp, n),
+        "dispatched vs baseline"
+    );
+    #[cfg(target_arch = "x86_64")]
+    if let Some(v3) = pulp::x86::V3::try_new() {
+        let mut wide = LaneSteps::default();
+        pulp::Simd::vectorize(
+            v3,
+            Block {
+                law,
+                lanes,
+                n,
+                dt,
+                out: &mut wide,
+            },
+        );
+        assert_eq!(lane_bits(&base, n), lane_bits(&wide, n), "AVX2 vs baseline");
+        return (base, true);
+    }
+    (base, false)
+}
+
+/// Grains of a saltation layer in a block: the fast path on every lane, and each lane's step
+/// bitwise the per-grain `drag_step_in_profile` (the grain pass's contract), on the baseline
+/// build and on AVX2 (a kernel that silently gave up on every lane, or an AVX2 build that
+/// rounded differently, fails here).
+#[test]
+fn block_kernel_is_bitwise_the_per_grain_step_on_every_instruction_set() {
+    let f = fluid(2000.0, 10.0);
+    let mut compared_wide = false;
+    for (name, law) in laws() {
+        let mut lanes = Lanes::default();
+        let mut consts = Vec::new();
+        for k in 0..BLOCK {
+            let t = k as f64 / BLOCK as f64;
+            let c = law.grain_constants(
+                f,
+                Grain {
+                    diameter: 0.8 + 0.4 * t,
+                    density: 1.0,
+                },
+            );
+            let v = DVec2::new(12.0 * t * t, 3.0 * (t - 0.5));
+            let a = DVec2::new(0.0, -1.0 + (k % 5) as f64);
+            // one lane at rest relative to the fluid (y₀ = 0: the isotropic branch)
+            let u = if k == 7 { v.x } else { 9.0 * t };
+            let v = if k == 7 { DVec2::new(v.x, 0.0) } else { v };
+            lanes.set(k, v, a, u, &c);
+            consts.push((c, v, a, u));
+        }
+        let dt = 1.28e-4;
+        let (base, wide) = three_ways(&law, &lanes, BLOCK, dt);
+        compared_wide |= wide;
+        for (k, (c, v, a, u)) in consts.iter().enumerate() {
+            assert!(
+                base.fast[k],
+                "{name}: lane {k} left the fast path at dt = {dt}"
+            );
+            let one = drag_step_in_profile(&law, c, *v, *a, dt, *u, |_| *u);
+            let st = base.get(k);
+            assert_eq!(
+                [st.dv.x, st.dv.y, st.dv_mean.x, st.dv_mean.y].map(f64::to_bits),
+                [one.dv.x, one.dv.y, one.dv_mean.x, one.dv_mean.y].map(f64::to_bits),
+                "{name}: lane {k}"
+            );
+        }
+    }
+    if !compared_wide {
+        eprintln!("note: this CPU has no AVX2 (pulp x86-v3): only the baseline build compared");
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(128))]
+    /// Any finite block (every law, 1–32 lanes, velocities and accelerations far beyond
+    /// saltation, steps from 10⁻⁷ to 1, fast and stiff lanes mixed): the AVX2 build and the
+    /// dispatch return bitwise the baseline build's results on every lane.
+    #[test]
+    fn block_kernel_bits_do_not_depend_on_the_instruction_set(
+        grains in proptest::collection::vec(
+            (-50.0f64..50.0, -50.0f64..50.0, -20.0f64..20.0, -20.0f64..20.0, -50.0f64..50.0, 0.7f64..1.3),
+            1..=BLOCK,
+        ),
+        law_k in 0usize..5,
+        dt_exp in -7.0f64..0.0,
+        s_exp in 0.4f64..7.0,
+    ) {
+        let (_, law) = laws().swap_remove(law_k);
+        let f = fluid(10f64.powf(s_exp), 10.0);
+        let mut lanes = Lanes::default();
+        for (k, &(vx, vz, ax, az, u, d)) in grains.iter().enumerate() {
+            let c = law.grain_constants(f, Grain { diameter: d, density: 1.0 });
+            lanes.set(k, DVec2::new(vx, vz), DVec2::new(ax, az), u, &c);
+        }
+        three_ways(&law, &lanes, grains.len(), 10f64.powf(dt_exp));
+    }
+}

@@ -357,7 +357,8 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
         self.clock.wall_before + self.wall_start.elapsed().as_secs_f64()
     }
 
-    /// Advances `steps` DEM steps, updating the fluid every `fluid_every` steps.
+    /// Advances `steps` DEM steps, updating the fluid every [`FluidPart::every`] steps
+    /// (the scene's `flow.fluid_every`).
     ///
     /// The whole stretch runs on the DEM's pool, entered once here: the DEM runs between
     /// fluid updates and the updates themselves then stay on its threads without a hand-off
@@ -552,8 +553,8 @@ struct Stretch {
 }
 
 impl Stretch {
-    /// Advances `steps` DEM steps, updating the fluid every `fluid_every` steps (and adding
-    /// each update to the current block of the averaging window when averaging).
+    /// Advances `steps` DEM steps, updating the fluid every [`FluidPart::every`] steps (and
+    /// adding each update to the current block of the averaging window when averaging).
     fn advance<D: DragLaw, C: ContactModel, T: TurbulenceClosure>(
         &self,
         dem: &mut Dem<C>,
