@@ -329,6 +329,23 @@ impl Profiles {
     }
 }
 
+/// Linear interpolation of the knots (x_k, y_k) (x ascending, as many y as x) at `x`, inside
+/// [x₀, x_last]: y_k + a (y_{k+1} − y_k) with a = (x − x_k)/(x_{k+1} − x_k) on the first
+/// interval that holds x, and at a knot its own value, exactly. `None` outside, or with fewer
+/// than two knots. (Profiles on the fluid's faces: τ_f at the bed surface.)
+pub fn interpolate_within(xs: &[f64], ys: &[f64], x: f64) -> Option<f64> {
+    let n = xs.len().min(ys.len());
+    let k = xs[..n].windows(2).position(|w| w[0] <= x && x <= w[1])?;
+    if x == xs[k] {
+        return Some(ys[k]);
+    }
+    if x == xs[k + 1] {
+        return Some(ys[k + 1]);
+    }
+    let a = (x - xs[k]) / (xs[k + 1] - xs[k]);
+    Some(ys[k] + a * (ys[k + 1] - ys[k]))
+}
+
 /// Regime by the seed's criterion: bedload if the hop height is below d.
 pub fn regime(hop_height_over_d: f64) -> &'static str {
     if hop_height_over_d < 1.0 {

@@ -1,7 +1,7 @@
 //! Statistics against analytic cases.
 
 use saltus_analysis::stats::{
-    GrainSample, ProfileAccumulator, batch_means, batch_means_converged, regime,
+    GrainSample, ProfileAccumulator, batch_means, batch_means_converged, interpolate_within, regime,
 };
 use saltus_analysis::vtk::{Snapshot, read_pvd, write_pvd, write_vtp};
 
@@ -184,4 +184,34 @@ fn vtk_files_are_well_formed() {
     // a resumed run reads the series back to extend it
     assert_eq!(read_pvd(&dir.join("s.pvd")).unwrap(), entries);
     std::fs::remove_dir_all(&dir).ok();
+}
+
+proptest::proptest! {
+    /// Linear interpolation reproduces any straight line y = a + b x exactly (to round-off) on
+    /// unevenly spaced knots, gives a knot's own value bitwise at the knot, and nothing
+    /// outside the knots.
+    #[test]
+    fn interpolation_within_the_knots(
+        steps in proptest::collection::vec(0.01f64..3.0, 2..20),
+        a in -5.0f64..5.0,
+        b in -5.0f64..5.0,
+        t in 0.0f64..1.0,
+    ) {
+        let mut xs = vec![-1.0];
+        for d in &steps {
+            xs.push(xs.last().unwrap() + d);
+        }
+        let ys: Vec<f64> = xs.iter().map(|x| a + b * x).collect();
+        let (lo, hi) = (xs[0], *xs.last().unwrap());
+        let x = lo + t * (hi - lo);
+        let y = interpolate_within(&xs, &ys, x).unwrap();
+        let scale = a.abs() + b.abs() * (hi.abs() + 1.0);
+        proptest::prop_assert!((y - (a + b * x)).abs() <= 1e-13 * scale, "{y} vs {}", a + b * x);
+        for (k, (&xk, &yk)) in xs.iter().zip(&ys).enumerate() {
+            proptest::prop_assert_eq!(interpolate_within(&xs, &ys, xk).map(f64::to_bits), Some(yk.to_bits()), "knot {}", k);
+        }
+        proptest::prop_assert_eq!(interpolate_within(&xs, &ys, lo - 1e-9), None);
+        proptest::prop_assert_eq!(interpolate_within(&xs, &ys, hi + 1e-9), None);
+        proptest::prop_assert_eq!(interpolate_within(&xs[..1], &ys[..1], lo), None);
+    }
 }

@@ -73,15 +73,16 @@ fn tau_f_at(fluid_csv: &Path, z: f64) -> Option<f64> {
     let header: Vec<&str> = lines.next()?.split(',').collect();
     let iz = header.iter().position(|h| h.starts_with("z_face"))?;
     let it = header.iter().position(|h| h.starts_with("tau_f"))?;
-    let pts: Vec<(f64, f64)> = lines
+    let (zs, taus): (Vec<f64>, Vec<f64>) = lines
         .filter_map(|l| {
             let c: Vec<&str> = l.split(',').collect();
-            Some((c.get(iz)?.parse().ok()?, c.get(it)?.parse().ok()?))
+            Some((
+                c.get(iz)?.parse::<f64>().ok()?,
+                c.get(it)?.parse::<f64>().ok()?,
+            ))
         })
-        .collect();
-    let k = pts.windows(2).position(|w| w[0].0 <= z && z <= w[1].0)?;
-    let ((z0, t0), (z1, t1)) = (pts[k], pts[k + 1]);
-    Some(t0 + (t1 - t0) * (z - z0) / (z1 - z0))
+        .unzip();
+    saltus_analysis::stats::interpolate_within(&zs, &taus, z)
 }
 
 /// Runs `saltus analyze`.

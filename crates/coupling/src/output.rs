@@ -9,7 +9,7 @@ use serde_json::{Value, json};
 
 use saltus_analysis::laws;
 use saltus_analysis::plot::{Band, Figure, Series, save_panels_png};
-use saltus_analysis::stats::{Profiles, TransportQuantities, regime};
+use saltus_analysis::stats::{Profiles, TransportQuantities, interpolate_within, regime};
 use saltus_dem_core::{ContactModel, ContactStats, Grains};
 use saltus_drag_laws::{DragLaw, DragModel};
 use saltus_fluid_rans::TurbulenceClosure;
@@ -376,16 +376,10 @@ pub fn summary(r: &RunReport, stop: &StopReason, prov: &Provenance) -> Value {
         });
     // the time-averaged fluid shear stress at the bed surface (eq. (taug) as τ_f(0) = τ_t)
     let tau_f_surface = |zs: f64| -> f64 {
-        r.fluid.as_ref().map_or(f64::NAN, |f| {
-            let z = &f.z_faces;
-            match z.windows(2).position(|w| w[0] <= zs && zs <= w[1]) {
-                Some(k) => {
-                    let a = (zs - z[k]) / (z[k + 1] - z[k]);
-                    f.tau_f[k] + a * (f.tau_f[k + 1] - f.tau_f[k])
-                }
-                None => f64::NAN,
-            }
-        })
+        r.fluid
+            .as_ref()
+            .and_then(|f| interpolate_within(&f.z_faces, &f.tau_f, zs))
+            .unwrap_or(f64::NAN)
     };
     let results = r.quantities.map(|t| {
         json!({
