@@ -13,35 +13,13 @@
 
 use saltus::coupling::forces::{FluidForce, VelocityTable, drag_constants};
 use saltus::dem::{DVec2, Dem, DemParams, Grains, LinearSpringDashpot, Tangential};
-use saltus::drag::{DragLaw, Fluid, Grain, PaperForm, RarefiedKnudsen, Spherical, StokesOnly};
+use saltus::drag::{DragLaw, Fluid, Grain, PaperForm};
 use saltus::fluid::GridSpec;
 
-fn laws() -> Vec<(&'static str, PaperForm)> {
-    vec![
-        ("Spherical(24, 0.5)", Spherical::default().form()),
-        (
-            "Spherical(6, 0)",
-            Spherical {
-                re_c: 6.0,
-                cd_inf: 0.0,
-            }
-            .form(),
-        ),
-        (
-            "Spherical(96, 0)",
-            Spherical {
-                re_c: 96.0,
-                cd_inf: 0.0,
-            }
-            .form(),
-        ),
-        ("StokesOnly(24)", StokesOnly::default().form()),
-        (
-            "RarefiedKnudsen(Kn = 1)",
-            RarefiedKnudsen::new(1.0, 0.5).form(1.0),
-        ),
-    ]
-}
+// the drag-law tests' list of laws, shared
+#[path = "../crates/drag-laws/tests/common/mod.rs"]
+mod common;
+use common::laws;
 
 /// A fluid of density 1/s with viscosity chosen so that a median grain's drag rate at relative
 /// speed `w` makes dt/τ_p = x, τ_p = w/a(w) (found by bisection on ν).

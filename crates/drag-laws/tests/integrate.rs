@@ -11,9 +11,10 @@
 
 use glam::DVec2;
 use proptest::prelude::*;
-use saltus_drag_laws::{
-    DragLaw, Fluid, Grain, PaperForm, RarefiedKnudsen, Spherical, StokesOnly, drag_step,
-};
+use saltus_drag_laws::{DragLaw, Fluid, Grain, PaperForm, Spherical, StokesOnly, drag_step};
+
+mod common;
+use common::laws;
 
 /// Internal units d = ρp = g̃ = 1: ρf = 1/s, ν = √s/Ga.
 fn fluid(s: f64, ga: f64) -> Fluid {
@@ -98,35 +99,6 @@ impl<'a, L: DragLaw> Settling<'a, L> {
         let z = z0 + gauss(&|x| self.w(x) * self.dt_dsigma(x), s0, sg);
         (self.w(sg), z)
     }
-}
-
-/// The laws of the issue: the seed's standard law, its drag-law experiments (Re_c = 6, 96 with
-/// C_d∞ = 0), Stokes only, and the Knudsen-corrected law at Kn = 1.
-fn laws() -> Vec<(&'static str, PaperForm)> {
-    vec![
-        ("Spherical(24, 0.5)", Spherical::default().form()),
-        (
-            "Spherical(6, 0)",
-            Spherical {
-                re_c: 6.0,
-                cd_inf: 0.0,
-            }
-            .form(),
-        ),
-        (
-            "Spherical(96, 0)",
-            Spherical {
-                re_c: 96.0,
-                cd_inf: 0.0,
-            }
-            .form(),
-        ),
-        ("StokesOnly(24)", StokesOnly::default().form()),
-        (
-            "RarefiedKnudsen(Kn = 1)",
-            RarefiedKnudsen::new(1.0, 0.5).form(1.0),
-        ),
-    ]
 }
 
 /// Settling from rest under g̃ = 1 with dt = x τ_p, τ_p = w_s/g̃ the response time at the
