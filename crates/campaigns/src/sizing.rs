@@ -4,21 +4,21 @@
 //!
 //! The rule (constants are [`Sizing`] fields; defaults in brackets):
 //!
-//! * **L** = max(L_flight, L_hops, `min_length` [60 d]), rounded up to 10 d, capped at
-//!   `max_length` [none]:
-//!   L_flight holds `grains_in_flight` [30] grains in flight, N = M L/(π/6) with the
+//! * **L** = max(L_flight, L_hops, `min_length` \[60 d\]), rounded up to 10 d, capped at
+//!   `max_length` \[none\]:
+//!   L_flight holds `grains_in_flight` \[30\] grains in flight, N = M L/(π/6) with the
 //!   transported mass M = (Θ − Θt)/μ_b (μ_b = 0.6), Θ − Θt at least
-//!   `near_threshold_floor` [0.1] × Θt (the rule has no finite answer at the threshold);
-//!   L_hops = `hop_lengths` [3] predicted hop lengths V T (V = 1.75 s^{1/3} √(g̃d) × the
+//!   `near_threshold_floor` \[0.1\] × Θt (the rule has no finite answer at the threshold);
+//!   L_hops = `hop_lengths` \[3\] predicted hop lengths V T (V = 1.75 s^{1/3} √(g̃d) × the
 //!   (Qgeneral) speed factor, T = 2√(3h)).
-//! * **bed layers** = max(`min_bed_layers` [10], `bed_safety` [2] × (½ v↓²)^{1/3} + M/(π/6)),
+//! * **bed layers** = max(`min_bed_layers` \[10\], `bed_safety` \[2\] × (½ v↓²)^{1/3} + M/(π/6)),
 //!   rounded up: the depth of a gravity-regime crater of a 2D impact of energy ½ m v↓²
 //!   (lifting ~D² grains by ~D takes ~D³ m g̃ d) at the expected impact speed v↓, times a
 //!   safety factor, plus the layers the transported mass takes out of the bed. This gives
 //!   14 layers on Earth, 27 at s = 5·10⁴ (Ga = 2) and 38 on Mars (at 2 Θt; `saltus sweep
 //!   --dry-run`), near the physics notes' ≥ 15 (≥ 30 for s ≥ 10⁴) mobile layers (§7.3, §8)
 //!   but one to three layers short of them at the first two.
-//! * **H** = bed layers + max(`height_over_hop` [5] × h, `min_height_above_bed` [20 d]),
+//! * **H** = bed layers + max(`height_over_hop` \[5\] × h, `min_height_above_bed` \[20 d\]),
 //!   rounded up to 5 d, with h the predicted hop height (v_z²)‾_t/g̃ (physics notes §2.5:
 //!   the top at ≥ 5× the hop height).
 //!

@@ -43,7 +43,7 @@ pub struct NeighborList<M: ContactModel> {
     /// CSR over the first grain: pairs of grain i as first are `first[i]..first[i+1]`.
     pub first: Vec<u32>,
     /// Per grain (in the order of the build): the square of how far it may move from its
-    /// position at the build before the list must be rebuilt (see [`allowances`]).
+    /// position at the build before the list must be rebuilt (see `allowances` in this module).
     pub allow2: Vec<f64>,
     /// Number of builds so far.
     pub builds: u64,

@@ -6,7 +6,7 @@
 //! lengths in d, times in √(d/g̃), velocities in √(g̃d), masses per bed area in ρp d.
 //! `d_star` is the D* of the run's drag law (√(24 s/Re_c) d⁺, or (Dgeneral) √f_Kn √s d⁺).
 //!
-//! Tags as in the reference notes: [C] from the seed, [R] our reasoning.
+//! Tags as in the reference notes: \[C\] from the seed, \[R\] our reasoning.
 //!
 //! **Known inconsistency.** The product of [`transported_mass`] and [`grain_speed`],
 //! M V = (Θ − Θt)/0.6 · 1.75 s^{1/3} = 2.9 s^{1/3}(Θ − Θt), is 1.7× the seed's own (Q),
@@ -37,14 +37,14 @@ fn d_plus(s: f64, ga: f64) -> f64 {
 }
 
 /// The predicted cessation threshold Θ_t of (Utgeneral) with the simulation fit (16, 1.6):
-/// Θ_t = u⁺²_{*t}/(s d⁺) with u⁺_{*t} = √f_s · 1.6 max[(D*/16)^{−1/2}, (D*/16)^{1/2}] [C].
+/// Θ_t = u⁺²_{*t}/(s d⁺) with u⁺_{*t} = √f_s · 1.6 max[(D*/16)^{−1/2}, (D*/16)^{1/2}] \[C\].
 pub fn threshold_theta(s: f64, ga: f64, d_star: f64) -> f64 {
     let u = ThresholdLaw::SIMULATIONS.general(s, d_star);
     u * u / (s * d_plus(s, ga))
 }
 
 /// The predicted hop height (v_z²)‾_t/g̃ in d near the threshold: (delta_vs),
-/// u⁺_{*t} (v_z⁺²)‾_t = 1.5 v_s⁺^{3/4} with v_s⁺ = D*²/18 [C] and u⁺_{*t} the best estimate of
+/// u⁺_{*t} (v_z⁺²)‾_t = 1.5 v_s⁺^{3/4} with v_s⁺ = D*²/18 \[C\] and u⁺_{*t} the best estimate of
 /// the actual threshold, (Utgeneral) (16, 1.6), as in the seed-law table of the physics notes
 /// §6.4 (`laws::predict` uses (Ut); the two differ by √f_s, 3 % at s = 2000). Calibrated on
 /// saltation; below 1 d it only says "bedload".
@@ -58,17 +58,17 @@ pub fn hop_height(s: f64, ga: f64, d_star: f64) -> f64 {
 
 /// Vertical launch speed w of a ballistic hop (no drag) whose time-averaged v_z² is
 /// `hop_height` g̃: v_z falls linearly from w to −w, so the time average of v_z² is w²/3 and
-/// w = √(3 g̃ h) [R]. In √(g̃d) for `hop_height` in d.
+/// w = √(3 g̃ h) \[R\]. In √(g̃d) for `hop_height` in d.
 pub fn launch_speed(hop_height: f64) -> f64 {
     (3.0 * hop_height.max(0.0)).sqrt()
 }
 
-/// Duration 2w/g̃ of the ballistic hop of [`launch_speed`], in √(d/g̃) [R].
+/// Duration 2w/g̃ of the ballistic hop of [`launch_speed`], in √(d/g̃) \[R\].
 pub fn hop_time(hop_height: f64) -> f64 {
     2.0 * launch_speed(hop_height)
 }
 
-/// Apex w²/(2g̃) = 1.5 h of the ballistic hop of [`launch_speed`], in d [R].
+/// Apex w²/(2g̃) = 1.5 h of the ballistic hop of [`launch_speed`], in d \[R\].
 pub fn peak_height(hop_height: f64) -> f64 {
     1.5 * hop_height.max(0.0)
 }
@@ -82,12 +82,12 @@ pub fn grain_speed(s: f64) -> f64 {
 
 /// How much faster grains move above the threshold: reading (Qgeneral),
 /// Q/(ρp d √(g̃d)) = 1.7 s^{1/3}(Θ − Θt)[1 + (13 f_s/1.7)(Θ − Θt)], as Q = M V with
-/// M ∝ Θ − Θt, the speed grows by the bracket [R]. 1 at and below the threshold.
+/// M ∝ Θ − Θt, the speed grows by the bracket \[R\]. 1 at and below the threshold.
 pub fn speed_factor(s: f64, theta: f64, theta_t: f64) -> f64 {
     1.0 + 13.0 * f_s(s) / 1.7 * (theta - theta_t).max(0.0)
 }
 
-/// Predicted hop length V T in d: [`grain_speed`] × [`speed_factor`] × [`hop_time`] [R].
+/// Predicted hop length V T in d: [`grain_speed`] × [`speed_factor`] × [`hop_time`] \[R\].
 pub fn hop_length(s: f64, ga: f64, theta: f64, d_star: f64) -> f64 {
     let h = hop_height(s, ga, d_star);
     grain_speed(s) * speed_factor(s, theta, threshold_theta(s, ga, d_star)) * hop_time(h)
@@ -95,7 +95,7 @@ pub fn hop_length(s: f64, ga: f64, theta: f64, d_star: f64) -> f64 {
 
 /// Expected impact speed |v↓| in √(g̃d): the horizontal grain speed
 /// [`grain_speed`] × [`speed_factor`] combined with the vertical impact speed w of the
-/// ballistic hop ([`launch_speed`] of [`hop_height`]), |v↓| = √(V² + w²) [R].
+/// ballistic hop ([`launch_speed`] of [`hop_height`]), |v↓| = √(V² + w²) \[R\].
 ///
 /// Against the impact speeds of the reconstructed periodic threshold orbits (physics notes
 /// §6.4, at Θ → Θt): s = 2000, Ga = 10: 23.4 (orbits 21–28); s = 5·10⁴, Ga = 2 and 10: 65.8
@@ -110,13 +110,13 @@ pub fn expected_impact_speed(s: f64, ga: f64, theta: f64, d_star: f64) -> f64 {
 
 /// Transported mass per bed area M ≈ (Θ − Θt)/μ_b in ρp d: the grain-borne stress at the
 /// bed τ − τt carried by grains of weight M g̃ with friction μ_b ([`BED_FRICTION`];
-/// physics notes §5.6, M* = (Θ − Θt)/μ) [C]. 0 at and below the threshold.
+/// physics notes §5.6, M* = (Θ − Θt)/μ) \[C\]. 0 at and below the threshold.
 pub fn transported_mass(theta: f64, theta_t: f64) -> f64 {
     (theta - theta_t).max(0.0) / BED_FRICTION
 }
 
 /// Grains in flight in a quasi-2D box of length `length` d (slab depth d):
-/// M L d/(π d³/6) [R]; physics notes §7.4: ≈ 3000 (Θ − Θt) for L = 1000 d.
+/// M L d/(π d³/6) \[R\]; physics notes §7.4: ≈ 3000 (Θ − Θt) for L = 1000 d.
 pub fn grains_in_flight(theta: f64, theta_t: f64, length: f64) -> f64 {
     transported_mass(theta, theta_t) * length / GRAIN_MASS
 }
