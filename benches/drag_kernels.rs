@@ -2,7 +2,7 @@
 //! x = dt/τ_p ~ 10⁻⁵), for 1 024 independent grains: the cost that the coupled grain pass adds
 //! to a DEM step. `cargo bench --bench drag_kernels`.
 
-use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{Bencher, BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use glam::DVec2;
 use saltus_drag_laws::integrate::{
     BLOCK, GrainConstants, LaneSteps, Lanes, drag_step_in_profile, drag_steps_fast,
@@ -55,7 +55,8 @@ fn kernels(c: &mut Criterion) {
             black_box(sum)
         })
     });
-    g.bench_with_input(BenchmarkId::new("fast_path_blocks", n), &n, |b, _| {
+    // the grain pass's way: lanes filled per block of 32, then one kernel call per block
+    let blocks = |b: &mut Bencher<'_>, kernel: &dyn Fn(&Lanes, usize, &mut LaneSteps)| {
         let mut lanes = Lanes::default();
         let mut out = LaneSteps::default();
         b.iter(|| {
@@ -66,7 +67,7 @@ fn kernels(c: &mut Criterion) {
                     let i = lo + k;
                     lanes.set(k, vel[i], acc[i], 8.0 * (i as f64 / n as f64), &consts[i]);
                 }
-                drag_steps_fast(&law, &lanes, m, dt, &mut out);
+                kernel(&lanes, m, &mut out);
                 for k in 0..m {
                     let st = out.get(k);
                     sum += st.dv + st.dv_mean;
@@ -74,30 +75,14 @@ fn kernels(c: &mut Criterion) {
             }
             black_box(sum)
         })
+    };
+    g.bench_with_input(BenchmarkId::new("fast_path_blocks", n), &n, |b, _| {
+        blocks(b, &|l, m, o| drag_steps_fast(&law, l, m, dt, o))
     });
     g.bench_with_input(
         BenchmarkId::new("fast_path_blocks_dispatch", n),
         &n,
-        |b, _| {
-            let mut lanes = Lanes::default();
-            let mut out = LaneSteps::default();
-            b.iter(|| {
-                let mut sum = DVec2::ZERO;
-                for lo in (0..n).step_by(BLOCK) {
-                    let m = BLOCK.min(n - lo);
-                    for k in 0..m {
-                        let i = lo + k;
-                        lanes.set(k, vel[i], acc[i], 8.0 * (i as f64 / n as f64), &consts[i]);
-                    }
-                    drag_steps_fast_dispatch(&law, &lanes, m, dt, &mut out);
-                    for k in 0..m {
-                        let st = out.get(k);
-                        sum += st.dv + st.dv_mean;
-                    }
-                }
-                black_box(sum)
-            })
-        },
+        |b, _| blocks(b, &|l, m, o| drag_steps_fast_dispatch(&law, l, m, dt, o)),
     );
     g.finish();
 }

@@ -335,14 +335,12 @@ pub fn project_exchange<D: DragLaw>(
         }
         [phi, force, beta]
     };
-    // the same chunk sums in the same order either way; on one thread without rayon (whose
-    // parallel iterator would hand the work to the global pool and wake its threads)
-    let chunks = 0..ng.div_ceil(PROJECT_CHUNK);
-    let partial: Vec<[Vec<f64>; 3]> = if rayon::current_num_threads() == 1 {
-        chunks.map(chunk_sums).collect()
-    } else {
-        chunks.into_par_iter().map(chunk_sums).collect()
-    };
+    // chunk sums in chunk order (any thread count); the simulation calls this on the run's
+    // own pool (`Dem::install`), so a one-thread run stays on its one thread
+    let partial: Vec<[Vec<f64>; 3]> = (0..ng.div_ceil(PROJECT_CHUNK))
+        .into_par_iter()
+        .map(chunk_sums)
+        .collect();
     out.phi.iter_mut().for_each(|v| *v = 0.0);
     out.force.iter_mut().for_each(|v| *v = 0.0);
     out.beta.iter_mut().for_each(|v| *v = 0.0);

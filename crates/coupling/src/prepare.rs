@@ -15,7 +15,7 @@ use std::time::Instant;
 use saltus_dem_core::bed::{BedSpec, Settling};
 use saltus_dem_core::{ContactModel, Dem};
 use saltus_drag_laws::DragLaw;
-use saltus_fluid_rans::{ClosureModel, Column, ColumnParams, GridSpec, TurbulenceClosure};
+use saltus_fluid_rans::{ClosureModel, Column, ColumnParams, TurbulenceClosure};
 
 use crate::dispatch_impl::Runnable;
 use crate::scene::{BedSource, Limits, Resolved};
@@ -260,13 +260,7 @@ pub fn check_fluid(scene: &Scene) -> Result<(), CouplingError> {
         return Ok(());
     };
     let resolved = scene.resolve()?;
-    let grid = GridSpec {
-        dz: f.grid.dz,
-        uniform_height: f.grid.uniform_height,
-        stretch: f.grid.stretch,
-        height: scene.domain.height,
-    }
-    .build()?;
+    let grid = f.grid.spec(scene.domain.height).build()?;
     let params = ColumnParams {
         rho_f: resolved.rho_f(),
         nu: resolved.nu(),

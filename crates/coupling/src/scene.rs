@@ -183,6 +183,18 @@ impl Default for FluidGrid {
     }
 }
 
+impl FluidGrid {
+    /// The grid specification of a column up to `height` (d, the domain height).
+    pub fn spec(&self, height: f64) -> saltus_fluid_rans::GridSpec {
+        saltus_fluid_rans::GridSpec {
+            dz: self.dz,
+            uniform_height: self.uniform_height,
+            stretch: self.stretch,
+            height,
+        }
+    }
+}
+
 /// Where the bed comes from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum BedSource {

@@ -355,29 +355,40 @@ pub fn drag_steps_fast_dispatch<L: DragLaw + ?Sized>(
     dt: f64,
     out: &mut LaneSteps,
 ) {
-    struct Kernel<'a, L: ?Sized> {
-        law: &'a L,
-        lanes: &'a Lanes,
-        n: usize,
-        dt: f64,
-        out: &'a mut LaneSteps,
-    }
-    impl<L: DragLaw + ?Sized> pulp::WithSimd for Kernel<'_, L> {
-        type Output = ();
-        // inlined into pulp's per-instruction-set entry points (a closure is not: its
-        // `call_once` shim stays a baseline-compiled function)
-        #[inline(always)]
-        fn with_simd<S: pulp::Simd>(self, _simd: S) {
-            drag_steps_fast(self.law, self.lanes, self.n, self.dt, self.out)
-        }
-    }
-    pulp::Arch::new().dispatch(Kernel {
+    pulp::Arch::new().dispatch(FastLanes {
         law,
         lanes,
         n,
         dt,
         out,
     })
+}
+
+/// [`drag_steps_fast`] as a [`pulp::WithSimd`] operation, to be compiled for a chosen
+/// instruction set: [`drag_steps_fast_dispatch`] runs it through [`pulp::Arch::dispatch`];
+/// `pulp::Simd::vectorize(pulp::Scalar::new(), ..)` gives the baseline build (the tests
+/// compare the two bitwise).
+pub struct FastLanes<'a, L: ?Sized> {
+    /// The drag law.
+    pub law: &'a L,
+    /// The block's inputs.
+    pub lanes: &'a Lanes,
+    /// Lanes in use.
+    pub n: usize,
+    /// The step (√(d/g̃)).
+    pub dt: f64,
+    /// The block's results.
+    pub out: &'a mut LaneSteps,
+}
+
+impl<L: DragLaw + ?Sized> pulp::WithSimd for FastLanes<'_, L> {
+    type Output = ();
+    // inlined into pulp's per-instruction-set entry points (a closure is not: its
+    // `call_once` shim stays a baseline-compiled function)
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        drag_steps_fast(self.law, self.lanes, self.n, self.dt, self.out)
+    }
 }
 
 /// One ERE step with exact φ functions (any x).

@@ -382,25 +382,8 @@ fn default_rates_of_a_plain_law_agree() {
 // ---- the block kernel in lanes, baseline against AVX2 -----------------------------------
 
 use saltus_drag_laws::integrate::{
-    BLOCK, LaneSteps, Lanes, drag_step_in_profile, drag_steps_fast, drag_steps_fast_dispatch,
+    BLOCK, FastLanes, LaneSteps, Lanes, drag_step_in_profile, drag_steps_fast_dispatch,
 };
-
-/// `drag_steps_fast` as an operation pulp compiles for a given instruction set.
-struct Block<'a> {
-    law: &'a PaperForm,
-    lanes: &'a Lanes,
-    n: usize,
-    dt: f64,
-    out: &'a mut LaneSteps,
-}
-
-impl pulp::WithSimd for Block<'_> {
-    type Output = ();
-    #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        drag_steps_fast(self.law, self.lanes, self.n, self.dt, self.out)
-    }
-}
 
 /// The block kernel's results on every lane (all four components and the fast flag) as
 /// bits, NaN as one value (its sign and payload are free).
@@ -426,7 +409,7 @@ fn three_ways(law: &PaperForm, lanes: &Lanes, n: usize, dt: f64) -> (LaneSteps, 
     let mut base = LaneSteps::default();
     pulp::Simd::vectorize(
         pulp::Scalar::new(),
-        Block {
+        FastLanes {
             law,
             lanes,
             n,
@@ -446,7 +429,7 @@ fn three_ways(law: &PaperForm, lanes: &Lanes, n: usize, dt: f64) -> (LaneSteps, 
         let mut wide = LaneSteps::default();
         pulp::Simd::vectorize(
             v3,
-            Block {
+            FastLanes {
                 law,
                 lanes,
                 n,

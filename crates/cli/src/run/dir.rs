@@ -58,7 +58,7 @@ fn hostname() -> String {
 
 /// `status.json` of a run directory.
 pub(super) struct Status {
-    pub(super) path: PathBuf,
+    path: PathBuf,
     host: String,
 }
 
@@ -69,7 +69,12 @@ impl Status {
             host: hostname(),
         }
     }
-    pub(super) fn write(&self, state: &str, reason: &str, sim_time: f64) -> Result<()> {
+    pub(super) fn write(
+        &self,
+        state: &str,
+        reason: &str,
+        sim_time: f64,
+    ) -> Result<(), CouplingError> {
         let v = json!({
             "state": state,
             "reason": reason,
@@ -80,8 +85,7 @@ impl Status {
             "host": self.host,
             "saltus_version": env!("CARGO_PKG_VERSION"),
         });
-        saltus_units::fs::write_atomic(&self.path, format!("{v:#}\n").as_bytes())?;
-        Ok(())
+        write_bytes(&self.path, format!("{v:#}\n").as_bytes())
     }
 }
 

@@ -269,12 +269,7 @@ impl BuildControl for Preparing<'_> {
     fn checkpoint(&mut self, bytes: &[u8], t: f64) -> Result<(), CouplingError> {
         write_bytes(&self.dir.join("bed_checkpoint.bin"), bytes)?;
         let reason = format!("preparing the bed (settling t = {t:.2} sqrt(d/g~))");
-        self.status
-            .write("running", &reason, 0.0)
-            .map_err(|e| CouplingError::Io {
-                path: self.status.path.display().to_string(),
-                reason: e.to_string(),
-            })?;
+        self.status.write("running", &reason, 0.0)?;
         self.last_checkpoint = Instant::now();
         Ok(())
     }
@@ -564,12 +559,7 @@ impl Control for Cli<'_> {
         write_bytes(&self.dir.join("checkpoint.bin"), bytes)?;
         // outputs so far, so that killing the run loses at most one checkpoint interval
         write_all(&self.dir, report, &StopReason::Running, &self.prov)?;
-        self.status
-            .write("running", "running", report.time)
-            .map_err(|e| CouplingError::Io {
-                path: self.status.path.display().to_string(),
-                reason: e.to_string(),
-            })?;
+        self.status.write("running", "running", report.time)?;
         self.last_checkpoint = Instant::now();
         Ok(())
     }

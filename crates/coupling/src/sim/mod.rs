@@ -20,7 +20,7 @@ use saltus_analysis::stats::{ProfileAccumulator, batch_means_converged};
 use saltus_dem_core::bed::Uniform;
 use saltus_dem_core::{ContactModel, DVec2, Dem, DemParams, GRAIN_CHUNK, Gravity};
 use saltus_drag_laws::{DragLaw, Fluid};
-use saltus_fluid_rans::{Column, ColumnParams, GridSpec, TurbulenceClosure};
+use saltus_fluid_rans::{Column, ColumnParams, TurbulenceClosure};
 
 use crate::forces::{ExchangeBuffers, FluidForce, SLAB_DEPTH, VelocityTable, drag_constants};
 use crate::scene::{BedSource, Coupling, Resolved, Scene};
@@ -180,13 +180,7 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
         let fluid = match &scene.flow {
             None => None,
             Some(f) => {
-                let grid = GridSpec {
-                    dz: f.grid.dz,
-                    uniform_height: f.grid.uniform_height,
-                    stretch: f.grid.stretch,
-                    height: scene.domain.height,
-                }
-                .build()?;
+                let grid = f.grid.spec(scene.domain.height).build()?;
                 let n = grid.len();
                 let column = Column::new(
                     closure,
@@ -305,21 +299,24 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
         // resting grains: treat all as glued (drag of the current u, derivative as β)
         let mut resting = grains.clone();
         resting.inv_mass.iter_mut().for_each(|m| *m = 0.0);
-        for _ in 0..200 {
-            let u = f.column.velocity().to_vec();
-            f.exchange_step(&resting, &zero, &u, 1.0, big, tau, length)?;
-            let du = f
-                .column
-                .velocity()
-                .iter()
-                .zip(&u)
-                .fold(0.0f64, |a, (p, q)| a.max((p - q).abs()));
-            let umax = u.iter().fold(0.0f64, |a, &b| a.max(b.abs())).max(1e-300);
-            if du < 1e-10 * umax {
-                break;
+        // on the run's pool, as the updates of the run (a one-thread run stays on one thread)
+        self.dem.install(|| {
+            for _ in 0..200 {
+                let u = f.column.velocity().to_vec();
+                f.exchange_step(&resting, &zero, &u, 1.0, big, tau, length)?;
+                let du = f
+                    .column
+                    .velocity()
+                    .iter()
+                    .zip(&u)
+                    .fold(0.0f64, |a, (p, q)| a.max((p - q).abs()));
+                let umax = u.iter().fold(0.0f64, |a, &b| a.max(b.abs())).max(1e-300);
+                if du < 1e-10 * umax {
+                    break;
+                }
             }
-        }
-        Ok(())
+            Ok(())
+        })
     }
 
     /// Launches a fraction of the grains near the bed top (scene `time.launch`).
@@ -587,11 +584,16 @@ impl Stretch {
                         let acc = dem.take_external_accumulator();
                         let u_old = if f.coupling == Coupling::TwoWay {
                             let u = f.column.velocity().to_vec();
-                            let g = dem.grains();
-                            // on the run's threads (a one-thread run stays on one thread)
-                            dem.install(|| {
-                                f.exchange_step(g, &acc, &u, interval, interval, tau, length)
-                            })?;
+                            // already on the run's pool (`Simulation::advance`)
+                            f.exchange_step(
+                                dem.grains(),
+                                &acc,
+                                &u,
+                                interval,
+                                interval,
+                                tau,
+                                length,
+                            )?;
                             Some(u)
                         } else {
                             None
