@@ -158,32 +158,40 @@ impl<D: DragLaw> ExternalForce for FluidForce<'_, D> {
     /// Bitwise what `flow` gives for finite results.
     #[inline]
     fn flow_block(&self, grains: &[GrainRef], a: &[DVec2], dt: f64, out: &mut [Flow]) {
-        let mut lanes = Lanes::default();
-        let mut steps = LaneSteps::default();
-        let n = grains.len().min(a.len()).min(out.len());
-        let mut lo = 0;
-        while lo < n {
-            let m = BLOCK.min(n - lo);
-            for k in 0..m {
-                let g = &grains[lo + k];
-                let u_mid = self.table.at(g.pos.y + 0.5 * dt * g.vel.y);
-                lanes.set(k, g.vel, a[lo + k], u_mid, &GrainConstants(g.ext));
+        LANES.with_borrow_mut(|(lanes, steps)| {
+            let n = grains.len().min(a.len()).min(out.len());
+            let mut lo = 0;
+            while lo < n {
+                let m = BLOCK.min(n - lo);
+                for k in 0..m {
+                    let g = &grains[lo + k];
+                    let u_mid = self.table.at(g.pos.y + 0.5 * dt * g.vel.y);
+                    lanes.set(k, g.vel, a[lo + k], u_mid, &GrainConstants(g.ext));
+                }
+                drag_steps_fast_dispatch(self.law, lanes, m, dt, steps);
+                for k in 0..m {
+                    out[lo + k] = if steps.fast[k] {
+                        let st = steps.get(k);
+                        Flow {
+                            dv: st.dv,
+                            dv_mean: st.dv_mean,
+                        }
+                    } else {
+                        self.flow(grains[lo + k], a[lo + k], dt)
+                    };
+                }
+                lo += m;
             }
-            drag_steps_fast_dispatch(self.law, &lanes, m, dt, &mut steps);
-            for k in 0..m {
-                out[lo + k] = if steps.fast[k] {
-                    let st = steps.get(k);
-                    Flow {
-                        dv: st.dv,
-                        dv_mean: st.dv_mean,
-                    }
-                } else {
-                    self.flow(grains[lo + k], a[lo + k], dt)
-                };
-            }
-            lo += m;
-        }
+        })
     }
+}
+
+thread_local! {
+    /// The lanes of [`FluidForce::flow_block`], kept per thread: zeroing 3.4 kB per call (one
+    /// call per 32 grains) cost about 2 % of a coupled step. Only the first `m` lanes of a
+    /// block are read back, and the kernel is lane-wise, so what earlier blocks left in the
+    /// others changes nothing.
+    static LANES: std::cell::RefCell<(Lanes, LaneSteps)> = std::cell::RefCell::new(Default::default());
 }
 
 /// The drag acceleration of a grain at this instant: A(u(z) − v) with the fluid velocity of

@@ -17,18 +17,37 @@ pub(crate) struct Acc {
 /// Reusable buffers of one pair chunk.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct ChunkScratch {
-    touching: Vec<u32>,
-    /// Separations (x_j − x_i with the periodic shift) of the touching pairs, in the order of
-    /// `touching`.
-    sep: Vec<DVec2>,
+    /// The touching pairs of this pass, ascending (the front of the buffer, written by the
+    /// sweep).
+    touching: Vec<Touch>,
     /// The touching pairs of the last committed pass (chunk-local indices, ascending); `None`
     /// after a list rebuild or an import, when it is recovered from the episode peaks.
     prev: Option<Vec<u32>>,
+    /// A spare buffer for the next `prev` (swapped with it at every committed pass).
+    next: Vec<u32>,
     /// Contributions to grains of other chunks, in pair order, bucketed by the target's chunk
     /// (pairs have i < j, so only later chunks receive any).
     pub exports: Vec<Vec<Export>>,
     /// Contact episodes that ended in this pass.
     pub ended: Vec<Episode>,
+}
+
+impl ChunkScratch {
+    /// Drops the last touching set (after the list's indices changed).
+    pub(crate) fn forget_touching(&mut self) {
+        self.prev = None;
+    }
+}
+
+/// A touching pair as the sweep found it: what the force loop needs without going back to
+/// the list (index, both grains and the separation x_j − x_i with the periodic shift).
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Touch {
+    /// Chunk-local pair index.
+    k: u32,
+    i: u32,
+    j: u32,
+    d: DVec2,
 }
 
 /// A contribution to a grain of another chunk.
@@ -37,13 +56,6 @@ pub(crate) struct Export {
     pub target: u32,
     pub f: DVec2,
     pub tq: f64,
-}
-
-impl ChunkScratch {
-    /// Drops the last touching set (after the list's indices changed).
-    pub(crate) fn forget_touching(&mut self) {
-        self.prev = None;
-    }
 }
 
 /// The current state, read by the pair kernel.
@@ -77,6 +89,57 @@ pub(crate) struct PairChunk<'a, M: ContactModel> {
     pub chunks: usize,
 }
 
+/// The sweep: one flat, branch-free loop over a chunk's pairs (rows of ~3 pairs would cost a
+/// mispredicted loop exit per grain) that writes the indices of the touching pairs and their
+/// separations x_j − x_i (with the periodic shift) to the front of `touching` (at least as
+/// long as the pairs); returns how many touch.
+///
+/// A function of its own so that its few pointers stay in registers (inside the pair kernel
+/// they were spilled and reloaded every iteration).
+#[inline(never)]
+fn sweep(g: Geometry<'_>, touching: &mut [Touch]) -> usize {
+    let Geometry {
+        pi,
+        jp,
+        pos,
+        radius,
+        shifts,
+    } = g;
+    let np = pi.len().min(jp.len());
+    // the writes at m <= k < np then need no bounds check
+    let touching = &mut touching[..np];
+    let radius = &radius[..pos.len()];
+    let mut m = 0usize;
+    for k in 0..np {
+        let (i, p) = (pi[k] as usize, jp[k]);
+        let j = packed_index(p);
+        let pi = pos[i];
+        let pjv = pos[j];
+        let dx = pjv.x - pi.x + shifts[packed_shift(p) & 3];
+        let dz = pjv.y - pi.y;
+        let rsum = radius[i] + radius[j];
+        touching[m.min(k)] = Touch {
+            k: k as u32,
+            i: i as u32,
+            j: j as u32,
+            d: DVec2::new(dx, dz),
+        };
+        m += (dx * dx + dz * dz < rsum * rsum) as usize;
+    }
+    m
+}
+
+/// What the sweep reads: a chunk's pairs (first grains, packed second grains) and the
+/// grains' positions and radii.
+#[derive(Clone, Copy)]
+struct Geometry<'a> {
+    pi: &'a [u32],
+    jp: &'a [u32],
+    pos: &'a [DVec2],
+    radius: &'a [f64],
+    shifts: [f64; 4],
+}
+
 /// Pair forces of one chunk, summed into the chunk's accumulators; contributions to grains
 /// of other chunks are exported. Returns (max overlap, contacts) and the exports.
 ///
@@ -107,36 +170,26 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
     let (peak, approach) = (&mut c.peak[..np], &mut c.approach[..np]);
     let span = c.acc.len();
     let base = c.base;
-    let shifts = [0.0, c.length, -c.length];
-    let touching = &mut scr.touching;
-    if touching.len() < np + 1 {
-        touching.resize(np + 1, 0);
-    }
-    // the sweep's separation of each touching pair, for the force loop (no second gather of
-    // the two positions and the shift)
-    let sep = &mut scr.sep;
-    if sep.len() < np + 1 {
-        sep.resize(np + 1, DVec2::ZERO);
+    // shift codes are 0..=2 (packed_shift); a fourth entry makes every code in bounds
+    // without a check in the loop
+    let shifts = [0.0, c.length, -c.length, 0.0];
+    // the sweep's touching pairs with their grains and separations, for the force loop (no
+    // second gather of the two positions and the shift)
+    if scr.touching.len() < np {
+        scr.touching.resize(np, Touch::default());
     }
     scr.ended.clear();
-    // 1. sweep: one flat, branch-free loop over the chunk's pairs (rows of ~3 pairs would
-    // cost a mispredicted loop exit per grain)
     let pi_all = &c.pi[..np];
-    let mut m = 0usize;
-    for (k, (&i, &p)) in pi_all.iter().zip(jp).enumerate() {
-        let i = i as usize;
-        let j = packed_index(p);
-        let pi = pos[i];
-        let pjv = pos[j];
-        let dx = pjv.x - pi.x + shifts[packed_shift(p)];
-        let dz = pjv.y - pi.y;
-        let rsum = radius[i] + radius[j];
-        touching[m] = k as u32;
-        sep[m] = DVec2::new(dx, dz);
-        m += (dx * dx + dz * dz < rsum * rsum) as usize;
-    }
-    let touching = &touching[..m];
-    let sep = &sep[..m];
+    // 1. sweep
+    let geometry = Geometry {
+        pi: pi_all,
+        jp,
+        pos,
+        radius,
+        shifts,
+    };
+    let m = sweep(geometry, &mut scr.touching);
+    let touching = &scr.touching[..m];
     // 2. forces, in pair order
     for a in c.acc.iter_mut() {
         *a = Acc::default();
@@ -147,13 +200,11 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
         e.clear();
     }
     let mut maxd = 0.0f64;
-    for (&k, d) in touching.iter().zip(sep) {
-        let k = k as usize;
-        let i = pi_all[k] as usize;
-        let j = packed_index(jp[k]);
+    for t in touching {
+        let (k, i, j) = (t.k as usize, t.i as usize, t.j as usize);
         let ri = radius[i];
         let rj = radius[j];
-        let (dx, dz) = (d.x, d.y);
+        let (dx, dz) = (t.d.x, t.d.y);
         let dist = (dx * dx + dz * dz).sqrt();
         let inv = 1.0 / dist;
         let (nx, nz) = (dx * inv, dz * inv);
@@ -175,7 +226,10 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
             // (a touching pair's peak is never 0, even where the overlap rounds to 0: after a
             // rebuild an open episode is recognised by peak > 0)
             let (pk, ov) = (peak[k], (overlap as f32).max(f32::MIN_POSITIVE));
-            approach[k] = if pk == 0.0 { -vn as f32 } else { approach[k] };
+            // (a branch: first touches are rare, so it is predicted, and no store otherwise)
+            if pk == 0.0 {
+                approach[k] = -vn as f32;
+            }
             peak[k] = if ov > pk { ov } else { pk };
         }
         // force on i: ft t − fn n with t = (n_z, −n_x); j gets the opposite
@@ -205,12 +259,18 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
             .prev
             .take()
             .unwrap_or_else(|| (0..np as u32).filter(|&k| peak[k as usize] > 0.0).collect());
+        // this pass's touching set as plain indices (the next pass's `prev`), with a sentinel
+        // above every index so that the merge below needs no end test
+        let mut next = std::mem::take(&mut scr.next);
+        next.clear();
+        next.extend(touching.iter().map(|t| t.k));
+        next.push(u32::MAX);
         let mut b = 0usize;
         for &k in &prev {
-            while b < touching.len() && touching[b] < k {
+            while next[b] < k {
                 b += 1;
             }
-            if b < touching.len() && touching[b] == k {
+            if next[b] == k {
                 continue;
             }
             let ku = k as usize;
@@ -224,9 +284,8 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
             peak[ku] = 0.0;
             approach[ku] = 0.0;
         }
-        let mut next = prev;
-        next.clear();
-        next.extend_from_slice(touching);
+        next.pop();
+        scr.next = prev;
         scr.prev = Some(next);
     }
     PassResult {
