@@ -25,6 +25,11 @@ pub(crate) struct ChunkScratch {
     prev: Option<Vec<u32>>,
     /// A spare buffer for the next `prev` (swapped with it at every committed pass).
     next: Vec<u32>,
+    /// Per pair of the chunk: the last committed pass (`epoch`) at which it touched.
+    seen: Vec<u32>,
+    /// Committed passes of this chunk, from 1 (wraps after 2³² passes: a stale `seen`
+    /// would need to be exactly 2³² passes old to be mistaken for the current one).
+    epoch: u32,
     /// Contributions to grains of other chunks, in pair order, bucketed by the target's chunk
     /// (pairs have i < j, so only later chunks receive any).
     pub exports: Vec<Vec<Export>>,
@@ -199,6 +204,14 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
     for e in exports.iter_mut() {
         e.clear();
     }
+    if COMMIT {
+        scr.epoch = scr.epoch.wrapping_add(1).max(1);
+        if scr.seen.len() < np {
+            scr.seen.resize(np, 0);
+        }
+    }
+    let epoch = scr.epoch;
+    let seen = &mut scr.seen[..if COMMIT { np } else { 0 }];
     let mut maxd = 0.0f64;
     for t in touching {
         let (k, i, j) = (t.k as usize, t.i as usize, t.j as usize);
@@ -222,6 +235,7 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
         let (fnm, ft) = model.force(&pair[k], overlap, vn, vt, &mut h, dt);
         if COMMIT {
             hist[k] = h;
+            seen[k] = epoch;
             // episode diagnostics: approach speed at first touch, then the peak overlap
             // (a touching pair's peak is never 0, even where the overlap rounds to 0: after a
             // rebuild an open episode is recognised by peak > 0)
@@ -259,18 +273,9 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
             .prev
             .take()
             .unwrap_or_else(|| (0..np as u32).filter(|&k| peak[k as usize] > 0.0).collect());
-        // this pass's touching set as plain indices (the next pass's `prev`), with a sentinel
-        // above every index so that the merge below needs no end test
-        let mut next = std::mem::take(&mut scr.next);
-        next.clear();
-        next.extend(touching.iter().map(|t| t.k));
-        next.push(u32::MAX);
-        let mut b = 0usize;
+        // (a pair of `prev` that touched in this pass was stamped with this epoch)
         for &k in &prev {
-            while next[b] < k {
-                b += 1;
-            }
-            if next[b] == k {
+            if seen[k as usize] == epoch {
                 continue;
             }
             let ku = k as usize;
@@ -284,7 +289,9 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
             peak[ku] = 0.0;
             approach[ku] = 0.0;
         }
-        next.pop();
+        let mut next = std::mem::take(&mut scr.next);
+        next.clear();
+        next.extend(touching.iter().map(|t| t.k));
         scr.next = prev;
         scr.prev = Some(next);
     }
