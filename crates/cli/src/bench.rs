@@ -166,6 +166,52 @@ fn lammps_run(a: &DemBenchArgs) -> Result<[f64; 2]> {
     Ok(rates)
 }
 
+/// CPU time counters of the whole machine (`/proc/stat`, in clock ticks): all of it and the
+/// part a hypervisor gave to other guests ("steal"). On a shared virtual machine steal is
+/// what makes timings swing; the benchmarks print it next to their ratios.
+#[derive(Debug, Clone, Copy)]
+struct CpuTicks {
+    total: u64,
+    steal: u64,
+}
+
+impl CpuTicks {
+    /// The counters now (`None` where `/proc/stat` is missing or unreadable, e.g. not Linux).
+    fn now() -> Option<Self> {
+        let text = std::fs::read_to_string("/proc/stat").ok()?;
+        let line = text.lines().find(|l| l.starts_with("cpu "))?;
+        let v: Vec<u64> = line
+            .split_whitespace()
+            .skip(1)
+            .filter_map(|x| x.parse().ok())
+            .collect();
+        // user nice system idle iowait irq softirq steal [guest guest_nice, inside user]
+        let steal = *v.get(7)?;
+        Some(Self {
+            total: v.iter().take(8).sum(),
+            steal,
+        })
+    }
+
+    /// Stolen share of the machine's CPU time since `self` (%), if measurable.
+    fn steal_percent_since(self) -> Option<f64> {
+        let now = Self::now()?;
+        let total = now.total.checked_sub(self.total)?;
+        (total > 0).then(|| 100.0 * now.steal.saturating_sub(self.steal) as f64 / total as f64)
+    }
+}
+
+/// The `# steal` line of a benchmark: how much CPU time the hypervisor took away while it
+/// ran.
+fn steal_line(start: Option<CpuTicks>) -> String {
+    match start.and_then(CpuTicks::steal_percent_since) {
+        Some(p) => format!(
+            "# hypervisor steal during the timed runs: {p:.1} % of CPU time (/proc/stat; above ~1 % the ratios carry that noise, and contention for shared caches does not show here)"
+        ),
+        None => "# hypervisor steal: not measurable here (no /proc/stat)".to_string(),
+    }
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.retain(|x| x.is_finite());
     if v.is_empty() {
@@ -191,6 +237,7 @@ fn dem(a: &DemBenchArgs) -> Result<()> {
     let (mut s1, mut s2, mut l1, mut l2) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut n = 0;
     let mut ke = 0.0;
+    let ticks = CpuTicks::now();
     for round in 1..=rounds {
         for threads in [1usize, 2] {
             let (rate, grains, e) = saltus_run(a, threads)?;
@@ -239,6 +286,7 @@ fn dem(a: &DemBenchArgs) -> Result<()> {
         s2 / s1
     );
     crate::outln!("ratio saltus_2_threads/lammps_2_ranks = {:.2}", s2 / l2);
+    crate::outln!("{}", steal_line(ticks));
     crate::outln!("# saltus final kinetic energy {ke:.2} (LAMMPS prints ~280-340 over its run)");
     crate::outln!(
         "# same bed, contact law, dt, skin and steps as LAMMPS; saltus computes each pair's dashpot for e = 0.9 exactly and never lets the normal force turn attractive, LAMMPS uses one gamma_n (e = 0.86-0.93 by pair)"
@@ -285,6 +333,7 @@ fn scene(a: &SceneBenchArgs) -> Result<()> {
     };
     let rounds = a.repeat.max(1);
     let mut rates = [[Vec::new(), Vec::new()], [Vec::new(), Vec::new()]];
+    let ticks = CpuTicks::now();
     for round in 1..=rounds {
         for (ti, threads) in [1usize, 2].into_iter().enumerate() {
             let mut dem = Dem::new(model, params, data.grains.clone())?.with_threads(threads)?;
@@ -318,6 +367,7 @@ fn scene(a: &SceneBenchArgs) -> Result<()> {
             via / bare
         );
     }
+    crate::outln!("{}", steal_line(ticks));
     Ok(())
 }
 
@@ -356,6 +406,8 @@ fn coupled(a: &CoupledBenchArgs) -> Result<()> {
         "# preparing {} (L = {} d, {} layers) and spinning up {} sqrt(d/g~) ...",
         scene.name, scene.domain.length, scene.domain.bed_layers, a.warmup
     );
+    // (the spin-up is inside; its steal counts too, which only errs on the side of caution)
+    let ticks = CpuTicks::now();
     let t = saltus_coupling::bench::coupled_cost(
         &scene,
         &base,
@@ -391,5 +443,6 @@ fn coupled(a: &CoupledBenchArgs) -> Result<()> {
         1000.0 * t.builds_per_step.1
     );
     crate::outln!("ratio coupled/dem_only = {:.3} (target <= 1.25)", mc / md);
+    crate::outln!("{}", steal_line(ticks));
     Ok(())
 }
