@@ -176,16 +176,18 @@ struct CpuTicks {
 }
 
 impl CpuTicks {
-    /// The counters now (`None` where `/proc/stat` is missing or unreadable, e.g. not Linux).
+    /// The counters now (`None` where `/proc/stat` is missing or not as expected, e.g. not
+    /// Linux).
     fn now() -> Option<Self> {
         let text = std::fs::read_to_string("/proc/stat").ok()?;
         let line = text.lines().find(|l| l.starts_with("cpu "))?;
         let v: Vec<u64> = line
             .split_whitespace()
             .skip(1)
-            .filter_map(|x| x.parse().ok())
-            .collect();
-        // user nice system idle iowait irq softirq steal [guest guest_nice, inside user]
+            .map(|x| x.parse().ok())
+            .collect::<Option<_>>()?;
+        // user nice system idle iowait irq softirq steal [guest guest_nice, already counted in
+        // user and nice]
         let steal = *v.get(7)?;
         Some(Self {
             total: v.iter().take(8).sum(),
@@ -206,9 +208,9 @@ impl CpuTicks {
 fn steal_line(start: Option<CpuTicks>) -> String {
     match start.and_then(CpuTicks::steal_percent_since) {
         Some(p) => format!(
-            "# hypervisor steal during the timed runs: {p:.1} % of CPU time (/proc/stat; above ~1 % the ratios carry that noise, and contention for shared caches does not show here)"
+            "# hypervisor steal during this benchmark: {p:.1} % of CPU time (/proc/stat; above ~1 % the ratios carry that noise, and contention for shared caches does not show here)"
         ),
-        None => "# hypervisor steal: not measurable here (no /proc/stat)".to_string(),
+        None => "# hypervisor steal: not measurable here (no readable /proc/stat)".to_string(),
     }
 }
 

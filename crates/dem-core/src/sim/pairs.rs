@@ -27,8 +27,10 @@ pub(crate) struct ChunkScratch {
     next: Vec<u32>,
     /// Per pair of the chunk: the last committed pass (`epoch`) at which it touched.
     seen: Vec<u32>,
-    /// Committed passes of this chunk, from 1 (wraps after 2³² passes: a stale `seen`
-    /// would need to be exactly 2³² passes old to be mistaken for the current one).
+    /// Committed passes of this chunk, from 1 (skipping 0 when it wraps). Only the last
+    /// pass's touching set is checked against it, whose stamps are all `epoch − 1` or older
+    /// than the pass itself, and the stamps are cleared whenever that set is recovered from
+    /// the peaks instead ([`ChunkScratch::forget_touching`]): a wrap cannot fake a touch.
     epoch: u32,
     /// Contributions to grains of other chunks, in pair order, bucketed by the target's chunk
     /// (pairs have i < j, so only later chunks receive any).
@@ -38,9 +40,11 @@ pub(crate) struct ChunkScratch {
 }
 
 impl ChunkScratch {
-    /// Drops the last touching set (after the list's indices changed).
+    /// Drops the last touching set (after the list's indices changed) and the stamps of the
+    /// old indices (so that no stale stamp can match a later epoch, even after a wrap).
     pub(crate) fn forget_touching(&mut self) {
         self.prev = None;
+        self.seen.clear();
     }
 }
 
@@ -95,9 +99,9 @@ pub(crate) struct PairChunk<'a, M: ContactModel> {
 }
 
 /// The sweep: one flat, branch-free loop over a chunk's pairs (rows of ~3 pairs would cost a
-/// mispredicted loop exit per grain) that writes the indices of the touching pairs and their
-/// separations x_j − x_i (with the periodic shift) to the front of `touching` (at least as
-/// long as the pairs); returns how many touch.
+/// mispredicted loop exit per grain) that writes the touching pairs (index, both grains and the
+/// separation x_j − x_i with the periodic shift) to the front of `touching` (at least as long
+/// as the pairs); returns how many touch.
 ///
 /// A function of its own so that its few pointers stay in registers (inside the pair kernel
 /// they were spilled and reloaded every iteration).
@@ -151,9 +155,9 @@ struct Geometry<'a> {
 /// Two flat passes: a branch-free sweep over the chunk's pairs finds the touching ones (about
 /// half of the list with a 0.2 d skin, in no predictable pattern), then their forces are
 /// computed and their new histories and episode peaks written in place. Pairs that touched
-/// at the last committed pass but no longer do are found by merging the two sorted touching
-/// lists: their histories are reset and their contact episodes recorded, so that no pass over
-/// the whole list's histories is needed. Summation order is the pair order: deterministic for
+/// at the last committed pass but no longer do are those of the last touching set without this
+/// pass's stamp (`ChunkScratch::seen`): their histories are reset and their contact episodes
+/// recorded, so that no pass over the whole list's histories is needed. Summation order is the pair order: deterministic for
 /// a fixed chunk size. `COMMIT` (the end of a step) commits histories and
 /// episode diagnostics; without it (a force evaluation only) nothing but the accumulators is
 /// written.
