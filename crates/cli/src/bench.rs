@@ -179,7 +179,11 @@ impl CpuTicks {
     /// The counters now (`None` where `/proc/stat` is missing or not as expected, e.g. not
     /// Linux).
     fn now() -> Option<Self> {
-        let text = std::fs::read_to_string("/proc/stat").ok()?;
+        Self::parse(&std::fs::read_to_string("/proc/stat").ok()?)
+    }
+
+    /// The counters in the text of `/proc/stat` (its aggregate `cpu ` line).
+    fn parse(text: &str) -> Option<Self> {
         let line = text.lines().find(|l| l.starts_with("cpu "))?;
         let v: Vec<u64> = line
             .split_whitespace()
@@ -447,4 +451,31 @@ fn coupled(a: &CoupledBenchArgs) -> Result<()> {
     crate::outln!("ratio coupled/dem_only = {:.3} (target <= 1.25)", mc / md);
     crate::outln!("{}", steal_line(ticks));
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CpuTicks;
+
+    /// The aggregate line of `/proc/stat` (proc(5): user nice system idle iowait irq softirq
+    /// steal guest guest_nice): the total is the first eight fields (guest time is already in
+    /// user and nice), steal the eighth; per-CPU lines are not taken for the aggregate.
+    #[test]
+    fn proc_stat_aggregate_line_gives_total_and_steal() {
+        let text = "cpu0 1 1 1 1 1 1 1 1 0 0\ncpu  100 2 30 800 5 0 3 60 40 0\nintr 5\n";
+        let t = CpuTicks::parse(text).unwrap();
+        assert_eq!((t.total, t.steal), (100 + 2 + 30 + 800 + 5 + 3 + 60, 60));
+        // older kernels without the guest fields
+        let t = CpuTicks::parse("cpu  10 0 10 70 0 0 0 10\n").unwrap();
+        assert_eq!((t.total, t.steal), (100, 10));
+    }
+
+    /// Anything else is "not measurable", not a panic or a made-up zero.
+    #[test]
+    fn proc_stat_without_steal_or_with_garbage_is_none() {
+        assert!(CpuTicks::parse("").is_none());
+        assert!(CpuTicks::parse("cpu  10 0 10 70\n").is_none());
+        assert!(CpuTicks::parse("cpu  10 x 10 70 0 0 0 10\n").is_none());
+        assert!(CpuTicks::parse("cpu0 10 0 10 70 0 0 0 10\n").is_none());
+    }
 }

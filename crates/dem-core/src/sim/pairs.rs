@@ -23,8 +23,6 @@ pub(crate) struct ChunkScratch {
     /// The touching pairs of the last committed pass (chunk-local indices, ascending); `None`
     /// after a list rebuild or an import, when it is recovered from the episode peaks.
     prev: Option<Vec<u32>>,
-    /// A spare buffer for the next `prev` (swapped with it at every committed pass).
-    next: Vec<u32>,
     /// Per pair of the chunk: the last committed pass (`epoch`) at which it touched.
     seen: Vec<u32>,
     /// Committed passes of this chunk, from 1 (skipping 0 when it wraps). Only the last
@@ -155,12 +153,12 @@ struct Geometry<'a> {
 /// Two flat passes: a branch-free sweep over the chunk's pairs finds the touching ones (about
 /// half of the list with a 0.2 d skin, in no predictable pattern), then their forces are
 /// computed and their new histories and episode peaks written in place. Pairs that touched
-/// at the last committed pass but no longer do are those of the last touching set without this
-/// pass's stamp (`ChunkScratch::seen`): their histories are reset and their contact episodes
-/// recorded, so that no pass over the whole list's histories is needed. Summation order is the pair order: deterministic for
-/// a fixed chunk size. `COMMIT` (the end of a step) commits histories and
-/// episode diagnostics; without it (a force evaluation only) nothing but the accumulators is
-/// written.
+/// at the last committed pass but no longer do are those of the last touching set without
+/// this pass's stamp (`ChunkScratch::seen`): their histories are reset and their contact
+/// episodes recorded, so that no pass over the whole list's histories is needed. Summation
+/// order is the pair order: deterministic for a fixed chunk size. `COMMIT` (the end of a
+/// step) commits histories and episode diagnostics; without it (a force evaluation only)
+/// nothing but the accumulators is written.
 #[inline(never)]
 pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
     model: &M,
@@ -293,10 +291,10 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
             peak[ku] = 0.0;
             approach[ku] = 0.0;
         }
-        let mut next = std::mem::take(&mut scr.next);
+        // the new touching set, in the old one's buffer
+        let mut next = prev;
         next.clear();
         next.extend(touching.iter().map(|t| t.k));
-        scr.next = prev;
         scr.prev = Some(next);
     }
     PassResult {
