@@ -1,5 +1,7 @@
 //! Criterion benchmarks of the DEM kernels (issue 3): neighbour search, contact forces and
-//! integration at 10³, 10⁴ and 10⁵ grains, plus 100 full steps.
+//! integration at 10³, 10⁴ and 10⁵ grains, plus 100 full steps; and the integration pass
+//! with fluid drag (the grain pass's drag blocks, `FluidForce::flow_lanes`: issue 10), whose
+//! excess over the plain integration is the drag path's cost per grain.
 //!
 //! `cargo bench --bench dem_kernels`. In CI, `cargo test --benches` would run each once;
 //! timings are never asserted (the machines are shared).
@@ -7,10 +9,13 @@
 use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use saltus::coupling::forces::{FluidForce, VelocityTable, drag_constants};
 use saltus::dem::bed::{Polydispersity, Uniform, glued_layer};
 use saltus::dem::contact::Linear;
 use saltus::dem::neighbor::{self, ListGeometry};
 use saltus::dem::{DVec2, Dem, DemParams, Gravity, LinearSpringDashpot, Tangential};
+use saltus::drag::{Fluid, Spherical};
+use saltus::fluid::GridSpec;
 
 /// A dense 10-layer bed of `n` grains on a slightly compressed staggered lattice (about two
 /// contacts per grain, like a settled bed) over a glued layer, with small random velocities.
@@ -59,6 +64,23 @@ fn bed(n: usize) -> Dem<Linear> {
 
 fn kernels(c: &mut Criterion) {
     let g = Gravity::default();
+    // a log-law wind over the bed (s = 2000, Ga = 10 in internal units), the default drag law
+    let grid = GridSpec::default().build().expect("grid");
+    let u: Vec<f64> = grid
+        .centres()
+        .iter()
+        .map(|z| 6.3 / 0.4 * (1.0 + (z - 10.0).max(0.0)).ln())
+        .collect();
+    let table = VelocityTable::new(&grid, &u);
+    let law = Spherical::default();
+    let fluid = Fluid {
+        density: 1.0 / 2000.0,
+        viscosity: 2000f64.sqrt() / 10.0,
+    };
+    let wind = FluidForce {
+        law: &law,
+        table: &table,
+    };
     for n in [1_000usize, 10_000, 100_000] {
         let mut dem = bed(n);
         dem.run(50, &g).expect("run");
@@ -78,6 +100,13 @@ fn kernels(c: &mut Criterion) {
         });
         grp.bench_with_input(BenchmarkId::new("integration", n), &n, |b, _| {
             b.iter(|| dem.bench_integrate_kernel(&g))
+        });
+        // the same pass with drag (on a copy, so that the plain runs below keep their state)
+        let mut windy = bed(n);
+        windy.set_external_constants(|r| drag_constants(&law, fluid, r));
+        windy.run(50, &wind).expect("run");
+        grp.bench_with_input(BenchmarkId::new("integration_with_drag", n), &n, |b, _| {
+            b.iter(|| windy.bench_integrate_kernel(&wind))
         });
         grp.finish();
         let mut run = c.benchmark_group("dem_steps");

@@ -1,7 +1,9 @@
 //! Fluid forces on grains and the grain → fluid momentum exchange.
 
-use saltus_dem_core::{DVec2, ExternalForce, Flow, GrainRef, Grains};
-use saltus_drag_laws::integrate::{BLOCK, LaneSteps, Lanes, drag_steps_fast_dispatch};
+use saltus_dem_core::{
+    DVec2, ExternalForce, FLOW_BLOCK, Flow, FlowLanes, FlowOut, GrainRef, Grains,
+};
+use saltus_drag_laws::integrate::{BLOCK, LaneOut, LaneRefs, drag_steps_fast_cols_dispatch};
 use saltus_drag_laws::{DragLaw, Fluid, Grain, GrainConstants, drag_step_in_profile};
 use saltus_fluid_rans::Grid;
 
@@ -86,8 +88,10 @@ impl VelocityTable {
         if z < self.fast_top {
             // uniform cells: the interval directly (z ≤ 0 maps to interval 0 at z = 0, u = 0)
             let zc = if z > 0.0 { z } else { 0.0 };
-            // (clamped: z a few ulps below the last uniform centre can round one past it)
-            let k = ((zc * self.inv_dz + 0.5) as usize).min(self.slope.len() - 1);
+            // (clamped: z a few ulps below the last uniform centre can round one past it;
+            // through u32, whose saturating cast takes half the instructions of usize's and
+            // gives the same index after the clamp: a table has fewer than 2³² intervals)
+            let k = (((zc * self.inv_dz + 0.5) as u32) as usize).min(self.slope.len() - 1);
             return self.u[k] + self.slope[k] * (zc - self.z[k]);
         }
         self.at_above(z)
@@ -152,47 +156,47 @@ impl<D: DragLaw> ExternalForce for FluidForce<'_, D> {
         }
     }
 
-    /// The block in lanes ([`drag_steps_fast_dispatch`]: AVX2 where the CPU has it): the
-    /// fluid velocities looked up per grain, then the fast path of all grains at once; a
-    /// grain whose step is stiff (x ≥ `FAST_PATH_X`) is redone by [`FluidForce::flow`].
-    /// Bitwise what `flow` gives for finite results.
+    /// The block in lanes ([`drag_steps_fast_cols_dispatch`]: AVX2 where the CPU has it): the
+    /// fluid velocities looked up per grain, then the fast path of all lanes at once, reading
+    /// the grain pass's columns and writing `out`'s in place; a mobile grain whose step is stiff
+    /// (x ≥ `FAST_PATH_X`) is redone by [`FluidForce::flow`]. Bitwise what `flow` gives for
+    /// finite results. Glued lanes run through the kernel too (cheaper than compacting the
+    /// block; their results are not read).
     #[inline]
-    fn flow_block(&self, grains: &[GrainRef], a: &[DVec2], dt: f64, out: &mut [Flow]) {
-        LANES.with_borrow_mut(|(lanes, steps)| {
-            let n = grains.len().min(a.len()).min(out.len());
-            let mut lo = 0;
-            while lo < n {
-                let m = BLOCK.min(n - lo);
-                for k in 0..m {
-                    let g = &grains[lo + k];
-                    let u_mid = self.table.at(g.pos.y + 0.5 * dt * g.vel.y);
-                    lanes.set(k, g.vel, a[lo + k], u_mid, &GrainConstants(g.ext));
-                }
-                drag_steps_fast_dispatch(self.law, lanes, m, dt, steps);
-                for k in 0..m {
-                    out[lo + k] = if steps.fast[k] {
-                        let st = steps.get(k);
-                        Flow {
-                            dv: st.dv,
-                            dv_mean: st.dv_mean,
-                        }
-                    } else {
-                        self.flow(grains[lo + k], a[lo + k], dt)
-                    };
-                }
-                lo += m;
+    fn flow_lanes(&self, g: &FlowLanes, n: usize, dt: f64, out: &mut FlowOut) {
+        let n = n.min(BLOCK);
+        let mut u_mid = [0.0; BLOCK];
+        for k in 0..n {
+            u_mid[k] = self.table.at(g.z[k] + 0.5 * dt * g.vz[k]);
+        }
+        let mut fast = [false; BLOCK];
+        // the grain pass's columns and the results' columns, borrowed (no copy)
+        let lanes = LaneRefs {
+            vx: &g.vx,
+            vz: &g.vz,
+            ax: &g.ax,
+            az: &g.az,
+            u_mid: &u_mid,
+            c: &g.ext,
+        };
+        let steps = LaneOut {
+            dv_x: &mut out.dv_x,
+            dv_z: &mut out.dv_z,
+            mean_x: &mut out.mean_x,
+            mean_z: &mut out.mean_z,
+            fast: &mut fast,
+        };
+        drag_steps_fast_cols_dispatch(self.law, lanes, n, dt, steps);
+        for k in 0..n {
+            if g.mobile[k] & !fast[k] {
+                out.set(k, self.flow(g.grain(k), g.a_other(k), dt));
             }
-        })
+        }
     }
 }
 
-thread_local! {
-    /// The lanes of [`FluidForce::flow_block`], kept per thread: zeroing 3.4 kB per call (one
-    /// call per 32 grains) cost about 2 % of a coupled step. Only the first `m` lanes of a
-    /// block are read back, and the kernel is lane-wise, so what earlier blocks left in the
-    /// others changes nothing.
-    static LANES: std::cell::RefCell<(Lanes, LaneSteps)> = std::cell::RefCell::new(Default::default());
-}
+// the grain pass's blocks fill the kernel's lanes one to one
+const _: () = assert!(BLOCK == FLOW_BLOCK);
 
 /// The drag acceleration of a grain at this instant: A(u(z) − v) with the fluid velocity of
 /// `table` at the grain's centre (for statistics: the seed's a, the acceleration by non-contact
@@ -404,9 +408,25 @@ mod tests {
             })
             .collect();
         let acc: Vec<DVec2> = cases.iter().map(|c| DVec2::new(c.4, c.5)).collect();
+        // some lanes glued (their results are not read), in blocks as the grain pass makes them
+        let mobile: Vec<bool> = cases.iter().map(|c| c.6 < 0.9).collect();
         let mut out = vec![Flow::default(); grains.len()];
-        force.flow_block(&grains, &acc, dt, &mut out);
-        for k in 0..grains.len() {
+        for lo in (0..grains.len()).step_by(FLOW_BLOCK) {
+            let m = FLOW_BLOCK.min(grains.len() - lo);
+            let mut lanes = FlowLanes {
+                first: lo,
+                ..Default::default()
+            };
+            for k in 0..m {
+                lanes.set(k, grains[lo + k], acc[lo + k], mobile[lo + k]);
+            }
+            let mut flows = FlowOut::default();
+            force.flow_lanes(&lanes, m, dt, &mut flows);
+            for k in 0..m {
+                out[lo + k] = flows.get(k);
+            }
+        }
+        for k in (0..grains.len()).filter(|&k| mobile[k]) {
             let one = force.flow(grains[k], acc[k], dt);
             let bits = |f: &Flow| [f.dv.x, f.dv.y, f.dv_mean.x, f.dv_mean.y].map(f64::to_bits);
             assert_eq!(

@@ -27,8 +27,8 @@ pub use glam::DVec2;
 pub use grains::Grains;
 pub use sim::stats;
 pub use sim::{
-    ContactStats, Dem, DemParams, DemState, Diagnostics, ExternalForce, FLOW_BLOCK, Flow, Fnv,
-    GRAIN_CHUNK, GrainRef, Gravity, LinearDamping,
+    ContactStats, Dem, DemParams, DemState, Diagnostics, ExternalForce, FLOW_BLOCK, Flow,
+    FlowLanes, FlowOut, Fnv, GRAIN_CHUNK, GrainRef, Gravity, LinearDamping,
 };
 
 /// Errors of the DEM.

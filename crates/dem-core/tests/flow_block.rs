@@ -1,10 +1,12 @@
-//! The grain pass hands the velocity-dependent force its grains in blocks
-//! (`ExternalForce::flow_block`): every mobile grain gets its own flow back, glued grains
+//! The grain pass hands the velocity-dependent force its grains in blocks of columns
+//! (`ExternalForce::flow_lanes`): every mobile grain gets its own flow back, glued grains
 //! none, however the grains fall into blocks; and an implementation that evaluates a block
-//! its own way (here: in reverse order) gives bitwise the same run as the per-grain default.
+//! its own way (here: in reverse order, filling glued lanes with garbage) gives bitwise the
+//! same run as the per-grain default.
 
 use saltus_dem_core::{
-    DVec2, Dem, DemParams, ExternalForce, FLOW_BLOCK, Flow, GrainRef, Grains, LinearSpringDashpot,
+    DVec2, Dem, DemParams, ExternalForce, FLOW_BLOCK, Flow, FlowLanes, FlowOut, GrainRef, Grains,
+    LinearSpringDashpot,
 };
 
 /// A drag-like force whose velocity change names the grain: (tag · 10⁻⁹, r · 10⁻⁹) with the
@@ -44,10 +46,19 @@ impl ExternalForce for TaggedReversed {
     fn flow(&self, g: GrainRef, _a: DVec2, dt: f64) -> Flow {
         tagged_flow(g, dt)
     }
-    fn flow_block(&self, grains: &[GrainRef], _a: &[DVec2], dt: f64, out: &mut [Flow]) {
-        assert!(grains.len() <= FLOW_BLOCK);
-        for k in (0..grains.len()).rev() {
-            out[k] = tagged_flow(grains[k], dt);
+    fn flow_lanes(&self, lanes: &FlowLanes, n: usize, dt: f64, out: &mut FlowOut) {
+        assert!(n <= FLOW_BLOCK);
+        for k in (0..n).rev() {
+            let f = if lanes.mobile[k] {
+                tagged_flow(lanes.grain(k), dt)
+            } else {
+                // never read by the grain pass
+                Flow {
+                    dv: DVec2::splat(f64::NAN),
+                    dv_mean: DVec2::splat(1e300),
+                }
+            };
+            out.set(k, f);
         }
     }
 }

@@ -297,6 +297,68 @@ impl LaneSteps {
     }
 }
 
+/// The inputs of [`drag_steps_fast_cols`]: the columns of [`Lanes`], borrowed (so that a
+/// caller holding its grains as columns already hands them over without a copy).
+#[derive(Debug, Clone, Copy)]
+pub struct LaneRefs<'a> {
+    /// Grain velocity v(0), x.
+    pub vx: &'a [f64; BLOCK],
+    /// Grain velocity v(0), z.
+    pub vz: &'a [f64; BLOCK],
+    /// Acceleration by all other forces, x.
+    pub ax: &'a [f64; BLOCK],
+    /// Acceleration by all other forces, z.
+    pub az: &'a [f64; BLOCK],
+    /// Fluid velocity at the predicted mid-step height.
+    pub u_mid: &'a [f64; BLOCK],
+    /// The grains' constants of the law, by constant (as [`Lanes::c`]).
+    pub c: &'a [[f64; BLOCK]; 4],
+}
+
+/// The outputs of [`drag_steps_fast_cols`]: the columns of [`LaneSteps`], borrowed.
+#[derive(Debug)]
+pub struct LaneOut<'a> {
+    /// [`DragStep::dv`], x.
+    pub dv_x: &'a mut [f64; BLOCK],
+    /// [`DragStep::dv`], z.
+    pub dv_z: &'a mut [f64; BLOCK],
+    /// [`DragStep::dv_mean`], x.
+    pub mean_x: &'a mut [f64; BLOCK],
+    /// [`DragStep::dv_mean`], z.
+    pub mean_z: &'a mut [f64; BLOCK],
+    /// Whether the lane took the fast path (as [`LaneSteps::fast`]).
+    pub fast: &'a mut [bool; BLOCK],
+}
+
+impl Lanes {
+    /// The columns, borrowed.
+    #[inline(always)]
+    pub fn refs(&self) -> LaneRefs<'_> {
+        LaneRefs {
+            vx: &self.vx,
+            vz: &self.vz,
+            ax: &self.ax,
+            az: &self.az,
+            u_mid: &self.u_mid,
+            c: &self.c,
+        }
+    }
+}
+
+impl LaneSteps {
+    /// The columns, borrowed for writing.
+    #[inline(always)]
+    pub fn refs_mut(&mut self) -> LaneOut<'_> {
+        LaneOut {
+            dv_x: &mut self.dv_x,
+            dv_z: &mut self.dv_z,
+            mean_x: &mut self.mean_x,
+            mean_z: &mut self.mean_z,
+            fast: &mut self.fast,
+        }
+    }
+}
+
 /// The fast path of [`drag_step_in_profile`] for the first `n` lanes of a block, evaluated
 /// lane-parallel with the same operations in the same order, so that a lane's result is
 /// bitwise the one [`drag_step_in_profile`] returns **where `out.fast[k]` is set**. Where it
@@ -313,6 +375,18 @@ pub fn drag_steps_fast<L: DragLaw + ?Sized>(
     n: usize,
     dt: f64,
     out: &mut LaneSteps,
+) {
+    drag_steps_fast_cols(law, lanes.refs(), n, dt, out.refs_mut())
+}
+
+/// [`drag_steps_fast`] on borrowed columns (the kernel itself).
+#[inline(always)]
+pub fn drag_steps_fast_cols<L: DragLaw + ?Sized>(
+    law: &L,
+    lanes: LaneRefs<'_>,
+    n: usize,
+    dt: f64,
+    out: LaneOut<'_>,
 ) {
     let n = n.min(BLOCK);
     for k in 0..n {
@@ -355,7 +429,20 @@ pub fn drag_steps_fast_dispatch<L: DragLaw + ?Sized>(
     dt: f64,
     out: &mut LaneSteps,
 ) {
-    pulp::Arch::new().dispatch(FastLanes {
+    drag_steps_fast_cols_dispatch(law, lanes.refs(), n, dt, out.refs_mut())
+}
+
+/// [`drag_steps_fast_dispatch`] on borrowed columns ([`drag_steps_fast_cols`] compiled for
+/// the CPU's SIMD width, chosen at run time: the same kernel, so the same bits).
+#[inline]
+pub fn drag_steps_fast_cols_dispatch<L: DragLaw + ?Sized>(
+    law: &L,
+    lanes: LaneRefs<'_>,
+    n: usize,
+    dt: f64,
+    out: LaneOut<'_>,
+) {
+    pulp::Arch::new().dispatch(FastCols {
         law,
         lanes,
         n,
@@ -386,8 +473,38 @@ impl<L: DragLaw + ?Sized> pulp::WithSimd for FastLanes<'_, L> {
     // inlined into pulp's per-instruction-set entry points (a closure is not: its
     // `call_once` shim stays a baseline-compiled function)
     #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, simd: S) {
+        FastCols {
+            law: self.law,
+            lanes: self.lanes.refs(),
+            n: self.n,
+            dt: self.dt,
+            out: self.out.refs_mut(),
+        }
+        .with_simd(simd)
+    }
+}
+
+/// [`drag_steps_fast_cols`] as a [`pulp::WithSimd`] operation (what [`FastLanes`] and both
+/// dispatchers run).
+pub struct FastCols<'a, L: ?Sized> {
+    /// The drag law.
+    pub law: &'a L,
+    /// The block's inputs.
+    pub lanes: LaneRefs<'a>,
+    /// Lanes in use.
+    pub n: usize,
+    /// The step (√(d/g̃)).
+    pub dt: f64,
+    /// The block's results.
+    pub out: LaneOut<'a>,
+}
+
+impl<L: DragLaw + ?Sized> pulp::WithSimd for FastCols<'_, L> {
+    type Output = ();
+    #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        drag_steps_fast(self.law, self.lanes, self.n, self.dt, self.out)
+        drag_steps_fast_cols(self.law, self.lanes, self.n, self.dt, self.out)
     }
 }
 

@@ -67,21 +67,155 @@ pub trait ExternalForce: Sync {
     /// stable for any `dt`.
     fn flow(&self, grain: GrainRef, a_other: DVec2, dt: f64) -> Flow;
 
-    /// [`ExternalForce::flow`] for a block of grains: `out[k]` for `grains[k]` under
-    /// `a_other[k]` (all three of one length; the grain pass hands over at most
-    /// [`FLOW_BLOCK`] mobile grains at a time). An implementation may evaluate the block in
-    /// lanes (SIMD) but must return **bitwise** what `flow` returns for each grain, so that a
-    /// run does not depend on how grains fall into blocks. The default calls `flow` per grain.
+    /// [`ExternalForce::flow`] for a block of grains, as columns: lane k of `lanes` is the
+    /// k-th grain of the block (k < `n` ≤ [`FLOW_BLOCK`]; glued grains included, flagged in
+    /// [`FlowLanes::mobile`]), and `out` lane k receives its flow. Lanes of glued grains may
+    /// be left as they are or filled with anything: the grain pass never reads them. An
+    /// implementation may evaluate the block in lanes (SIMD) but must return **bitwise**
+    /// what `flow` returns for each mobile grain ([`FlowLanes::grain`]), so that a run does not
+    /// depend on how grains fall into blocks. The default calls `flow` per mobile grain.
     #[inline]
-    fn flow_block(&self, grains: &[GrainRef], a_other: &[DVec2], dt: f64, out: &mut [Flow]) {
-        for ((g, a), o) in grains.iter().zip(a_other).zip(out.iter_mut()) {
-            *o = self.flow(*g, *a, dt);
+    fn flow_lanes(&self, lanes: &FlowLanes, n: usize, dt: f64, out: &mut FlowOut) {
+        for k in 0..n.min(FLOW_BLOCK) {
+            if lanes.mobile[k] {
+                out.set(k, self.flow(lanes.grain(k), lanes.a_other(k), dt));
+            }
         }
     }
 }
 
-/// Most grains per call of [`ExternalForce::flow_block`] from the grain pass.
+/// Most grains per call of [`ExternalForce::flow_lanes`] from the grain pass.
 pub const FLOW_BLOCK: usize = 32;
+
+/// The grains of one block of the grain pass, as columns (one lane per grain, so that an
+/// [`ExternalForce::flow_lanes`] can run the lanes in SIMD registers or copy whole columns
+/// into its own): what a [`GrainRef`] holds, plus the acceleration by all other forces.
+#[derive(Debug, Clone, Copy)]
+pub struct FlowLanes {
+    /// Column index of lane 0 ([`GrainRef::index`] of lane k is `first + k`).
+    pub first: usize,
+    /// Position at the step start, x.
+    pub x: [f64; FLOW_BLOCK],
+    /// Position at the step start, z.
+    pub z: [f64; FLOW_BLOCK],
+    /// Velocity at the step start, x.
+    pub vx: [f64; FLOW_BLOCK],
+    /// Velocity at the step start, z.
+    pub vz: [f64; FLOW_BLOCK],
+    /// Acceleration by all other forces (constant over the step), x.
+    pub ax: [f64; FLOW_BLOCK],
+    /// Acceleration by all other forces, z.
+    pub az: [f64; FLOW_BLOCK],
+    /// Radius.
+    pub radius: [f64; FLOW_BLOCK],
+    /// The grains' external-force constants by constant: `ext[j][k]` is
+    /// [`GrainRef::ext`]`[j]` of lane k.
+    pub ext: [[f64; FLOW_BLOCK]; 4],
+    /// Whether the grain is mobile (glued grains feel no flow).
+    pub mobile: [bool; FLOW_BLOCK],
+}
+
+impl Default for FlowLanes {
+    fn default() -> Self {
+        Self {
+            first: 0,
+            x: [0.0; FLOW_BLOCK],
+            z: [0.0; FLOW_BLOCK],
+            vx: [0.0; FLOW_BLOCK],
+            vz: [0.0; FLOW_BLOCK],
+            ax: [0.0; FLOW_BLOCK],
+            az: [0.0; FLOW_BLOCK],
+            radius: [0.0; FLOW_BLOCK],
+            ext: [[0.0; FLOW_BLOCK]; 4],
+            mobile: [false; FLOW_BLOCK],
+        }
+    }
+}
+
+impl FlowLanes {
+    /// Lane `k` as a [`GrainRef`] (what [`ExternalForce::flow`] takes).
+    #[inline(always)]
+    pub fn grain(&self, k: usize) -> GrainRef {
+        GrainRef {
+            index: self.first + k,
+            pos: DVec2::new(self.x[k], self.z[k]),
+            vel: DVec2::new(self.vx[k], self.vz[k]),
+            radius: self.radius[k],
+            ext: [
+                self.ext[0][k],
+                self.ext[1][k],
+                self.ext[2][k],
+                self.ext[3][k],
+            ],
+        }
+    }
+
+    /// The acceleration by all other forces of lane `k`.
+    #[inline(always)]
+    pub fn a_other(&self, k: usize) -> DVec2 {
+        DVec2::new(self.ax[k], self.az[k])
+    }
+
+    /// Sets lane `k` (called by the grain pass).
+    #[inline(always)]
+    pub fn set(&mut self, k: usize, g: GrainRef, a_other: DVec2, mobile: bool) {
+        self.x[k] = g.pos.x;
+        self.z[k] = g.pos.y;
+        self.vx[k] = g.vel.x;
+        self.vz[k] = g.vel.y;
+        self.ax[k] = a_other.x;
+        self.az[k] = a_other.y;
+        self.radius[k] = g.radius;
+        for (col, &e) in self.ext.iter_mut().zip(&g.ext) {
+            col[k] = e;
+        }
+        self.mobile[k] = mobile;
+    }
+}
+
+/// The flows of one block ([`ExternalForce::flow_lanes`]), as columns.
+#[derive(Debug, Clone, Copy)]
+pub struct FlowOut {
+    /// [`Flow::dv`], x.
+    pub dv_x: [f64; FLOW_BLOCK],
+    /// [`Flow::dv`], z.
+    pub dv_z: [f64; FLOW_BLOCK],
+    /// [`Flow::dv_mean`], x.
+    pub mean_x: [f64; FLOW_BLOCK],
+    /// [`Flow::dv_mean`], z.
+    pub mean_z: [f64; FLOW_BLOCK],
+}
+
+impl Default for FlowOut {
+    fn default() -> Self {
+        Self {
+            dv_x: [0.0; FLOW_BLOCK],
+            dv_z: [0.0; FLOW_BLOCK],
+            mean_x: [0.0; FLOW_BLOCK],
+            mean_z: [0.0; FLOW_BLOCK],
+        }
+    }
+}
+
+impl FlowOut {
+    /// Sets lane `k`.
+    #[inline(always)]
+    pub fn set(&mut self, k: usize, f: Flow) {
+        self.dv_x[k] = f.dv.x;
+        self.dv_z[k] = f.dv.y;
+        self.mean_x[k] = f.dv_mean.x;
+        self.mean_z[k] = f.dv_mean.y;
+    }
+
+    /// Lane `k`.
+    #[inline(always)]
+    pub fn get(&self, k: usize) -> Flow {
+        Flow {
+            dv: DVec2::new(self.dv_x[k], self.dv_z[k]),
+            dv_mean: DVec2::new(self.mean_x[k], self.mean_z[k]),
+        }
+    }
+}
 
 /// Gravity only (buoyancy-reduced, internal units: |g̃| = 1).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -4,7 +4,7 @@
 use glam::DVec2;
 
 use super::PassResult;
-use super::external::{ExternalForce, FLOW_BLOCK, Flow, GrainRef};
+use super::external::{ExternalForce, FLOW_BLOCK, Flow, FlowLanes, FlowOut, GrainRef};
 use super::pairs::{Acc, ChunkScratch};
 use crate::contact::ContactModel;
 
@@ -82,50 +82,47 @@ pub(crate) fn grain_chunk<
     let mut t = Tally::default();
     let n = c.pos.len();
     if E::DRAG && START_NEXT {
-        // In blocks: the per-grain force sums and kicks, then the drag of the whole block in
-        // one tight loop (no dependency between grains: the core overlaps several grains'
-        // square roots and divisions instead of waiting on each), then the drifts. Per grain
-        // the same operations as one grain at a time: `ExternalForce::flow_block` must return
-        // bitwise what `flow` does (tests/flow_block.rs, and coupling's
+        // In blocks: the per-grain force sums and kicks, written as columns, then the drag of
+        // the whole block in one tight loop over the columns (no dependency between grains:
+        // the core overlaps several grains' square roots and divisions instead of waiting on
+        // each, and the columns go to SIMD lanes without a transposition), then the drifts.
+        // Per grain the same operations as one grain at a time: `ExternalForce::flow_lanes`
+        // must return bitwise what `flow` does (tests/flow_block.rs, and coupling's
         // `flow_block_is_bitwise_flow`).
-        let mut kicked = [Kicked::default(); FLOW_BLOCK];
-        let mut refs = [GrainRef::default(); FLOW_BLOCK];
-        let mut accs = [DVec2::ZERO; FLOW_BLOCK];
-        let mut flows = [Flow::default(); FLOW_BLOCK];
+        let mut lanes = FlowLanes::default();
+        let mut spin = [0.0; FLOW_BLOCK];
+        let mut flows = FlowOut::default();
         let mut lo = 0;
         while lo < n {
             let m = FLOW_BLOCK.min(n - lo);
-            // the mobile grains of the block, in order (glued grains feel no flow)
-            let mut j = 0;
+            lanes.first = c.base + lo;
             for k in 0..m {
                 let o = lo + k;
                 let g = forces_and_kicks::<M, E, FORCES, KICK_END, START_NEXT>(
                     model, fl, &mut c, o, &mut t,
                 );
-                kicked[k] = g;
-                if g.im > 0.0 {
-                    refs[j] = GrainRef {
-                        index: c.base + o,
-                        pos: g.p,
-                        vel: g.v,
-                        radius: c.radius[o],
-                        ext: c.ext[o],
-                    };
-                    accs[j] = g.a;
-                    j += 1;
-                }
-            }
-            ext.flow_block(&refs[..j], &accs[..j], dt, &mut flows[..j]);
-            let mut j = 0;
-            for k in 0..m {
-                let g = kicked[k];
-                let flow = if g.im > 0.0 {
-                    j += 1;
-                    flows[j - 1]
-                } else {
-                    Flow::default()
+                let grain = GrainRef {
+                    index: c.base + o,
+                    pos: g.p,
+                    vel: g.v,
+                    radius: c.radius[o],
+                    ext: c.ext[o],
                 };
-                drift::<M, E, START_NEXT>(fl, &mut c, lo + k, g, flow, &mut t);
+                lanes.set(k, grain, g.a, g.im > 0.0);
+                spin[k] = g.w;
+            }
+            ext.flow_lanes(&lanes, m, dt, &mut flows);
+            for k in 0..m {
+                let g = Kicked {
+                    p: DVec2::new(lanes.x[k], lanes.z[k]),
+                    v: DVec2::new(lanes.vx[k], lanes.vz[k]),
+                    w: spin[k],
+                    a: lanes.a_other(k),
+                    im: if lanes.mobile[k] { 1.0 } else { 0.0 },
+                };
+                // glued lanes' flows are whatever the force left there: not read (`drift`
+                // adds the flow to mobile grains only)
+                drift::<M, E, START_NEXT>(fl, &mut c, lo + k, g, flows.get(k), &mut t);
             }
             lo += m;
         }

@@ -24,7 +24,9 @@ mod rebuild;
 pub mod state;
 pub mod stats;
 
-pub use external::{ExternalForce, FLOW_BLOCK, Flow, GrainRef, Gravity, LinearDamping};
+pub use external::{
+    ExternalForce, FLOW_BLOCK, Flow, FlowLanes, FlowOut, GrainRef, Gravity, LinearDamping,
+};
 pub use params::DemParams;
 pub use state::{DemState, Diagnostics, Fnv};
 pub use stats::ContactStats;
