@@ -1,7 +1,10 @@
 //! Criterion benchmarks of the DEM kernels (issue 3): neighbour search, contact forces and
 //! integration at 10³, 10⁴ and 10⁵ grains, plus 100 full steps; and the integration pass
-//! with fluid drag (the grain pass's drag blocks, `FluidForce::flow_lanes`: issue 10), whose
-//! excess over the plain integration is the drag path's cost per grain.
+//! with fluid drag (the grain pass's drag branch and its blocks, `FluidForce::flow_lanes`:
+//! issue 10), whose excess over the plain integration is the drag path's cost per grain: the
+//! drag itself and the drag branch's extra grain-pass work (v(dt), the drag impulse, the
+//! block hand-over). Each kernel bench iterates one pass on an evolving state (the drift of
+//! a pass without forces), so read them as throughput of the pass, not of a physical state.
 //!
 //! `cargo bench --bench dem_kernels`. In CI, `cargo test --benches` would run each once;
 //! timings are never asserted (the machines are shared).
@@ -64,12 +67,13 @@ fn bed(n: usize) -> Dem<Linear> {
 
 fn kernels(c: &mut Criterion) {
     let g = Gravity::default();
-    // a log-law wind over the bed (s = 2000, Ga = 10 in internal units), the default drag law
+    // a log-law wind from z = 8 (inside the top layers of the bed, whose surface is near
+    // z = 10), s = 2000, Ga = 10 in internal units, the default drag law
     let grid = GridSpec::default().build().expect("grid");
     let u: Vec<f64> = grid
         .centres()
         .iter()
-        .map(|z| 6.3 / 0.4 * (1.0 + (z - 10.0).max(0.0)).ln())
+        .map(|z| 6.3 / 0.4 * (1.0 + (z - 8.0).max(0.0)).ln())
         .collect();
     let table = VelocityTable::new(&grid, &u);
     let law = Spherical::default();
@@ -101,7 +105,7 @@ fn kernels(c: &mut Criterion) {
         grp.bench_with_input(BenchmarkId::new("integration", n), &n, |b, _| {
             b.iter(|| dem.bench_integrate_kernel(&g))
         });
-        // the same pass with drag (on a copy, so that the plain runs below keep their state)
+        // the same pass with drag, on a second bed (the plain one keeps its own state)
         let mut windy = bed(n);
         windy.set_external_constants(|r| drag_constants(&law, fluid, r));
         windy.run(50, &wind).expect("run");

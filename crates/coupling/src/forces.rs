@@ -444,9 +444,11 @@ mod tests {
         /// The block evaluation in lanes returns bitwise what the per-grain `flow` returns,
         /// for every law, block length (across the lane width), height (inside the uniform
         /// cells, in the stretched part, above the top), velocity (at rest relative to the
-        /// fluid included) and step (fast path and stiff adaptive path mixed in one block).
+        /// fluid included) and step (fast path and stiff adaptive path mixed in one block),
+        /// every mobile lane compared, with glued lanes interleaved as the grain pass hands
+        /// them over (their lanes are not read, so not compared).
         #[test]
-        fn flow_block_is_bitwise_flow(
+        fn flow_lanes_is_bitwise_flow(
             cases in proptest::collection::vec(
                 (-0.5f64..13.0, -5.0f64..15.0, -5.0f64..5.0, 0.8f64..1.2, -400.0f64..400.0, -400.0f64..400.0, 0.0f64..1.0),
                 1..80,

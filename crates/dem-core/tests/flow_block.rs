@@ -4,6 +4,8 @@
 //! its own way (here: in reverse order, filling glued lanes with garbage) gives bitwise the
 //! same run as the per-grain default.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+
 use saltus_dem_core::{
     DVec2, Dem, DemParams, ExternalForce, FLOW_BLOCK, Flow, FlowLanes, FlowOut, GrainRef, Grains,
     LinearSpringDashpot,
@@ -66,10 +68,15 @@ impl ExternalForce for TaggedReversed {
 /// 150 grains (blocks of 32, a tail of 22) with glued grains interleaved (every fifth) and a
 /// run of 40 glued grains (a block with no mobile grain), spread out so that few touch.
 fn dem() -> Dem<saltus_dem_core::contact::Linear> {
+    dem_of(150)
+}
+
+/// `n` grains laid out as in [`dem`] (rows of 60), with the tag k + 1 in `ext[0]`.
+fn dem_of(n: usize) -> Dem<saltus_dem_core::contact::Linear> {
     let mut g = Grains::default();
-    for k in 0..150usize {
+    for k in 0..n {
         let glued = k % 5 == 0 || (60..100).contains(&k);
-        let d = 0.8 + 0.4 * k as f64 / 150.0;
+        let d = 0.8 + 0.4 * k as f64 / n as f64;
         g.push(
             k as u32,
             DVec2::new(1.5 * (k % 60) as f64 + 0.5, 1.0 + 1.6 * (k / 60) as f64),
@@ -82,17 +89,18 @@ fn dem() -> Dem<saltus_dem_core::contact::Linear> {
     }
     let params = DemParams {
         length: 90.0,
-        height: 20.0,
+        height: 4.0 + 1.6 * (n / 60) as f64,
         ..Default::default()
     };
     Dem::new(LinearSpringDashpot::default().model().unwrap(), params, g).unwrap()
 }
 
-#[test]
-fn every_mobile_grain_gets_its_own_flow_and_glued_grains_none() {
+/// After one step with `force`, every mobile grain has received exactly its own flow and
+/// every glued grain none.
+fn check_own_flows<E: ExternalForce>(force: &E) {
     let mut d = dem();
     let dt = d.dt();
-    d.run(1, &Tagged).unwrap();
+    d.run(1, force).unwrap();
     let acc = d.take_external_accumulator();
     let g = d.grains();
     let (mut mobile, mut glued) = (0, 0);
@@ -117,6 +125,73 @@ fn every_mobile_grain_gets_its_own_flow_and_glued_grains_none() {
         }
     }
     assert_eq!((mobile, glued), (150 - 30 - 32, 62), "grains by kind");
+}
+
+#[test]
+fn every_mobile_grain_gets_its_own_flow_and_glued_grains_none() {
+    // the per-grain default, and a block evaluation that fills the glued lanes with NaN and
+    // 1e300 (a read of a glued lane would show in the accumulator or stop the run)
+    check_own_flows(&Tagged);
+    check_own_flows(&TaggedReversed);
+}
+
+/// Checks, for every grain handed over, that the lane's index and its constants belong to
+/// one grain: `tags[index]` is the `ext[0]` captured before the step.
+struct IndexCheck {
+    tags: Vec<f64>,
+    calls: AtomicUsize,
+    wrong: AtomicUsize,
+}
+
+impl ExternalForce for IndexCheck {
+    const DRAG: bool = true;
+    const RECORD: bool = true;
+    fn body_acceleration(&self) -> DVec2 {
+        DVec2::new(0.0, -1.0)
+    }
+    fn flow(&self, g: GrainRef, _a: DVec2, dt: f64) -> Flow {
+        self.calls.fetch_add(1, Ordering::Relaxed);
+        if self.tags.get(g.index) != Some(&g.ext[0]) {
+            self.wrong.fetch_add(1, Ordering::Relaxed);
+        }
+        tagged_flow(g, dt)
+    }
+}
+
+/// Across grain chunks (1 100 grains: chunks of 512 start at grains 0, 512 and 1 024) and
+/// threads, each block's lanes carry the indices of their own grains.
+#[test]
+fn lanes_carry_their_grains_indices_in_every_chunk() {
+    for threads in [1, 2] {
+        let mut d = dem_of(1100).with_threads(threads).unwrap();
+        // a first step builds the neighbour list, which re-sorts the grains; the checked
+        // step keeps their order (nothing moves out of its allowance in one step)
+        d.run(1, &Tagged).unwrap();
+        let tags: Vec<f64> = d.grains().ext.iter().map(|e| e[0]).collect();
+        let ids = d.grains().id.clone();
+        let mobile = d.grains().inv_mass.iter().filter(|&&m| m > 0.0).count();
+        let force = IndexCheck {
+            tags,
+            calls: AtomicUsize::new(0),
+            wrong: AtomicUsize::new(0),
+        };
+        d.run(1, &force).unwrap();
+        assert_eq!(
+            force.calls.load(Ordering::Relaxed),
+            mobile,
+            "one call per mobile grain ({threads} threads)"
+        );
+        assert_eq!(
+            force.wrong.load(Ordering::Relaxed),
+            0,
+            "lanes whose index is not their grain's ({threads} threads)"
+        );
+        assert_eq!(
+            d.grains().id,
+            ids,
+            "the grains were re-sorted in the checked step"
+        );
+    }
 }
 
 #[test]

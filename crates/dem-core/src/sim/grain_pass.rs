@@ -88,7 +88,7 @@ pub(crate) fn grain_chunk<
         // each, and the columns go to SIMD lanes without a transposition), then the drifts.
         // Per grain the same operations as one grain at a time: `ExternalForce::flow_lanes`
         // must return bitwise what `flow` does (tests/flow_block.rs, and coupling's
-        // `flow_block_is_bitwise_flow`).
+        // `flow_lanes_is_bitwise_flow`).
         let mut lanes = FlowLanes::default();
         let mut spin = [0.0; FLOW_BLOCK];
         let mut flows = FlowOut::default();
@@ -118,7 +118,7 @@ pub(crate) fn grain_chunk<
                     v: DVec2::new(lanes.vx[k], lanes.vz[k]),
                     w: spin[k],
                     a: lanes.a_other(k),
-                    im: if lanes.mobile[k] { 1.0 } else { 0.0 },
+                    im: c.inv_mass[lo + k],
                 };
                 // glued lanes' flows are whatever the force left there: not read (`drift`
                 // adds the flow to mobile grains only)
