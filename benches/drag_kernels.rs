@@ -77,12 +77,18 @@ fn kernels(c: &mut Criterion) {
         })
     };
     g.bench_with_input(BenchmarkId::new("fast_path_blocks", n), &n, |b, _| {
-        blocks(b, &|l, m, o| drag_steps_fast(&law, l, m, dt, o))
+        blocks(b, &|l, m, o| {
+            drag_steps_fast(&law, l.refs(), m, dt, o.refs_mut())
+        })
     });
     g.bench_with_input(
         BenchmarkId::new("fast_path_blocks_dispatch", n),
         &n,
-        |b, _| blocks(b, &|l, m, o| drag_steps_fast_dispatch(&law, l, m, dt, o)),
+        |b, _| {
+            blocks(b, &|l, m, o| {
+                drag_steps_fast_dispatch(&law, l.refs(), m, dt, o.refs_mut())
+            })
+        },
     );
     g.finish();
 }

@@ -3,7 +3,7 @@
 use saltus_dem_core::{
     DVec2, ExternalForce, FLOW_BLOCK, Flow, FlowLanes, FlowOut, GrainRef, Grains,
 };
-use saltus_drag_laws::integrate::{BLOCK, LaneOut, LaneRefs, drag_steps_fast_cols_dispatch};
+use saltus_drag_laws::integrate::{BLOCK, LaneOut, LaneRefs, drag_steps_fast_dispatch};
 use saltus_drag_laws::{DragLaw, Fluid, Grain, GrainConstants, drag_step_in_profile};
 use saltus_fluid_rans::Grid;
 
@@ -156,7 +156,7 @@ impl<D: DragLaw> ExternalForce for FluidForce<'_, D> {
         }
     }
 
-    /// The block in lanes ([`drag_steps_fast_cols_dispatch`]: AVX2 where the CPU has it): the
+    /// The block in lanes ([`drag_steps_fast_dispatch`]: AVX2 where the CPU has it): the
     /// fluid velocities looked up per grain, then the fast path of all lanes at once, reading
     /// the grain pass's columns and writing `out`'s in place; a mobile grain whose step is stiff
     /// (x ≥ `FAST_PATH_X`) is redone by [`FluidForce::flow`]. Bitwise what `flow` gives for
@@ -186,7 +186,7 @@ impl<D: DragLaw> ExternalForce for FluidForce<'_, D> {
             mean_z: &mut out.mean_z,
             fast: &mut fast,
         };
-        drag_steps_fast_cols_dispatch(self.law, lanes, n, dt, steps);
+        drag_steps_fast_dispatch(self.law, lanes, n, dt, steps);
         for k in 0..n {
             if g.mobile[k] & !fast[k] {
                 out.set(k, self.flow(g.grain(k), g.a_other(k), dt));

@@ -297,8 +297,8 @@ impl LaneSteps {
     }
 }
 
-/// The inputs of [`drag_steps_fast_cols`]: the columns of [`Lanes`], borrowed (so that a
-/// caller holding its grains as columns already hands them over without a copy).
+/// The inputs of [`drag_steps_fast`]: the columns of [`Lanes`], borrowed (so that a caller
+/// holding its grains as columns already hands them over without a copy).
 #[derive(Debug, Clone, Copy)]
 pub struct LaneRefs<'a> {
     /// Grain velocity v(0), x.
@@ -315,7 +315,7 @@ pub struct LaneRefs<'a> {
     pub c: &'a [[f64; BLOCK]; 4],
 }
 
-/// The outputs of [`drag_steps_fast_cols`]: the columns of [`LaneSteps`], borrowed.
+/// The outputs of [`drag_steps_fast`]: the columns of [`LaneSteps`], borrowed.
 #[derive(Debug)]
 pub struct LaneOut<'a> {
     /// [`DragStep::dv`], x.
@@ -368,20 +368,11 @@ impl LaneSteps {
 /// Branch-free over the lanes for laws whose [`DragLaw::rates`] is (the seed's laws: one
 /// square root), so the compiler can vectorise it; any law gives correct results. See
 /// [`drag_steps_fast_dispatch`] for the same compiled for the CPU's SIMD width.
+///
+/// Takes borrowed columns ([`Lanes::refs`], [`LaneSteps::refs_mut`], or a caller's own
+/// columns, e.g. the grain pass's block, without a copy).
 #[inline(always)]
 pub fn drag_steps_fast<L: DragLaw + ?Sized>(
-    law: &L,
-    lanes: &Lanes,
-    n: usize,
-    dt: f64,
-    out: &mut LaneSteps,
-) {
-    drag_steps_fast_cols(law, lanes.refs(), n, dt, out.refs_mut())
-}
-
-/// [`drag_steps_fast`] on borrowed columns (the kernel itself).
-#[inline(always)]
-pub fn drag_steps_fast_cols<L: DragLaw + ?Sized>(
     law: &L,
     lanes: LaneRefs<'_>,
     n: usize,
@@ -424,25 +415,12 @@ pub fn drag_steps_fast_cols<L: DragLaw + ?Sized>(
 #[inline]
 pub fn drag_steps_fast_dispatch<L: DragLaw + ?Sized>(
     law: &L,
-    lanes: &Lanes,
-    n: usize,
-    dt: f64,
-    out: &mut LaneSteps,
-) {
-    drag_steps_fast_cols_dispatch(law, lanes.refs(), n, dt, out.refs_mut())
-}
-
-/// [`drag_steps_fast_dispatch`] on borrowed columns ([`drag_steps_fast_cols`] compiled for
-/// the CPU's SIMD width, chosen at run time: the same kernel, so the same bits).
-#[inline]
-pub fn drag_steps_fast_cols_dispatch<L: DragLaw + ?Sized>(
-    law: &L,
     lanes: LaneRefs<'_>,
     n: usize,
     dt: f64,
     out: LaneOut<'_>,
 ) {
-    pulp::Arch::new().dispatch(FastCols {
+    pulp::Arch::new().dispatch(FastLanes {
         law,
         lanes,
         n,
@@ -459,38 +437,6 @@ pub struct FastLanes<'a, L: ?Sized> {
     /// The drag law.
     pub law: &'a L,
     /// The block's inputs.
-    pub lanes: &'a Lanes,
-    /// Lanes in use.
-    pub n: usize,
-    /// The step (√(d/g̃)).
-    pub dt: f64,
-    /// The block's results.
-    pub out: &'a mut LaneSteps,
-}
-
-impl<L: DragLaw + ?Sized> pulp::WithSimd for FastLanes<'_, L> {
-    type Output = ();
-    // inlined into pulp's per-instruction-set entry points (a closure is not: its
-    // `call_once` shim stays a baseline-compiled function)
-    #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, simd: S) {
-        FastCols {
-            law: self.law,
-            lanes: self.lanes.refs(),
-            n: self.n,
-            dt: self.dt,
-            out: self.out.refs_mut(),
-        }
-        .with_simd(simd)
-    }
-}
-
-/// [`drag_steps_fast_cols`] as a [`pulp::WithSimd`] operation (what [`FastLanes`] and both
-/// dispatchers run).
-pub struct FastCols<'a, L: ?Sized> {
-    /// The drag law.
-    pub law: &'a L,
-    /// The block's inputs.
     pub lanes: LaneRefs<'a>,
     /// Lanes in use.
     pub n: usize,
@@ -500,11 +446,13 @@ pub struct FastCols<'a, L: ?Sized> {
     pub out: LaneOut<'a>,
 }
 
-impl<L: DragLaw + ?Sized> pulp::WithSimd for FastCols<'_, L> {
+impl<L: DragLaw + ?Sized> pulp::WithSimd for FastLanes<'_, L> {
     type Output = ();
+    // inlined into pulp's per-instruction-set entry points (a closure is not: its
+    // `call_once` shim stays a baseline-compiled function)
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        drag_steps_fast_cols(self.law, self.lanes, self.n, self.dt, self.out)
+        drag_steps_fast(self.law, self.lanes, self.n, self.dt, self.out)
     }
 }
 

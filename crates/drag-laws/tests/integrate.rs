@@ -411,14 +411,14 @@ fn three_ways(law: &PaperForm, lanes: &Lanes, n: usize, dt: f64) -> (LaneSteps, 
         pulp::Scalar::new(),
         FastLanes {
             law,
-            lanes,
+            lanes: lanes.refs(),
             n,
             dt,
-            out: &mut base,
+            out: base.refs_mut(),
         },
     );
     let mut disp = LaneSteps::default();
-    drag_steps_fast_dispatch(law, lanes, n, dt, &mut disp);
+    drag_steps_fast_dispatch(law, lanes.refs(), n, dt, disp.refs_mut());
     assert_eq!(
         lane_bits(&base, n),
         lane_bits(&disp, n),
@@ -431,10 +431,10 @@ fn three_ways(law: &PaperForm, lanes: &Lanes, n: usize, dt: f64) -> (LaneSteps, 
             v3,
             FastLanes {
                 law,
-                lanes,
+                lanes: lanes.refs(),
                 n,
                 dt,
-                out: &mut wide,
+                out: wide.refs_mut(),
             },
         );
         assert_eq!(lane_bits(&base, n), lane_bits(&wide, n), "AVX2 vs baseline");

@@ -88,8 +88,9 @@ pub trait ExternalForce: Sync {
 pub const FLOW_BLOCK: usize = 32;
 
 /// The grains of one block of the grain pass, as columns (one lane per grain, so that an
-/// [`ExternalForce::flow_lanes`] can run the lanes in SIMD registers or copy whole columns
-/// into its own): what a [`GrainRef`] holds, plus the acceleration by all other forces.
+/// [`ExternalForce::flow_lanes`] can hand the columns as they are to a kernel that runs the
+/// lanes in SIMD registers): what a [`GrainRef`] holds, plus the acceleration by all other
+/// forces.
 #[derive(Debug, Clone, Copy)]
 pub struct FlowLanes {
     /// Column index of lane 0 ([`GrainRef::index`] of lane k is `first + k`).
@@ -156,9 +157,16 @@ impl FlowLanes {
         DVec2::new(self.ax[k], self.az[k])
     }
 
-    /// Sets lane `k` (called by the grain pass).
+    /// Sets lane `k` to grain `g` (called by the grain pass). A lane's index is not stored
+    /// but derived, `first + k`: `g.index` must be that.
     #[inline(always)]
     pub fn set(&mut self, k: usize, g: GrainRef, a_other: DVec2, mobile: bool) {
+        debug_assert_eq!(
+            g.index,
+            self.first + k,
+            "lane {k} of a block from {}",
+            self.first
+        );
         self.x[k] = g.pos.x;
         self.z[k] = g.pos.y;
         self.vx[k] = g.vel.x;
