@@ -187,9 +187,14 @@ impl<D: DragLaw> ExternalForce for FluidForce<'_, D> {
             fast: &mut fast,
         };
         drag_steps_fast_dispatch(self.law, lanes, n, dt, steps);
-        for k in 0..n {
-            if g.mobile[k] & !fast[k] {
-                out.set(k, self.flow(g.grain(k), g.a_other(k), dt));
+        // the mobile lanes off the fast path (none in saltation): one test per block, not a
+        // branch per lane (glued lanes, interleaved, made that one mispredict)
+        let slow = (0..n).fold(false, |s, k| s | (g.mobile[k] & !fast[k]));
+        if slow {
+            for k in 0..n {
+                if g.mobile[k] & !fast[k] {
+                    out.set(k, self.flow(g.grain(k), g.a_other(k), dt));
+                }
             }
         }
     }

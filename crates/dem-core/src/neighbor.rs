@@ -224,51 +224,64 @@ pub fn build<M: ContactModel>(
     if ncx < 3 {
         dxs = (0..ncx as isize).collect();
     }
+    let (pos, radius, inv_mass) = (&grains.pos[..n], &grains.radius[..n], &grains.inv_mass[..n]);
     let chunks: Vec<Vec<(u32, u32, i8)>> = (0..n)
         .into_par_iter()
         .chunks(BUILD_CHUNK)
         .map(|idx| {
             let mut out: Vec<(u32, u32, i8)> = Vec::with_capacity(idx.len() * 4);
-            let mut row: Vec<(u32, i8)> = Vec::with_capacity(16);
+            // the candidates of one grain, the kept ones compacted to the front
+            let mut row: Vec<(u32, i8)> = Vec::with_capacity(64);
             for i in idx {
-                row.clear();
-                let pi = grains.pos[i];
-                let ri = grains.radius[i];
-                let glued_i = grains.inv_mass[i] == 0.0;
+                let pi = pos[i];
+                let ri = radius[i];
+                let glued_i = inv_mass[i] == 0.0;
                 let (cx, cz) = cells.coords(pi);
+                // the three z cells around cz of one x column are adjacent in `items`
+                // (cell index cx·ncz + cz): one contiguous run of candidates per column
+                let (z_lo, z_hi) = (cz.saturating_sub(1), (cz + 1).min(cells.ncz - 1));
+                let mut m = 0usize;
                 for &dx in &dxs {
                     let cxx = if ncx < 3 {
                         dx as usize
                     } else {
                         (cx as isize + dx).rem_euclid(ncx as isize) as usize
                     };
-                    for dz in -1isize..=1 {
-                        let czz = cz as isize + dz;
-                        if czz < 0 || czz >= cells.ncz as isize {
+                    let a = cells.start[cxx * cells.ncz + z_lo] as usize;
+                    let b = cells.start[cxx * cells.ncz + z_hi + 1] as usize;
+                    let cand = &cells.items[a..b];
+                    if row.len() < m + cand.len() {
+                        row.resize(m + cand.len(), (0, 0));
+                    }
+                    // the reach test keeps about half the candidates in no predictable
+                    // pattern, so it is branch-free: every candidate is written and the kept
+                    // ones advance the count. (j ≤ i is a branch: a spatially sorted bed
+                    // gives it long runs, and skipping those halves the work.)
+                    let slots = &mut row[m..m + cand.len()];
+                    let mut kept = 0usize;
+                    for (k, &j) in cand.iter().enumerate() {
+                        let ju = j as usize;
+                        if ju <= i {
                             continue;
                         }
-                        let c = cxx * cells.ncz + czz as usize;
-                        for &j in &cells.items[cells.start[c] as usize..cells.start[c + 1] as usize]
-                        {
-                            let j = j as usize;
-                            if j <= i || (glued_i && grains.inv_mass[j] == 0.0) {
-                                continue;
-                            }
-                            let mut d = grains.pos[j] - pi;
-                            let mut shift = 0i8;
-                            if d.x > half {
-                                shift = -1;
-                            } else if d.x < -half {
-                                shift = 1;
-                            }
-                            d.x += shift as f64 * length;
-                            let reach = ri + grains.radius[j] + cut_extra;
-                            if d.length_squared() < reach * reach {
-                                row.push((j as u32, shift));
-                            }
-                        }
+                        let mut d = pos[ju] - pi;
+                        let shift: i8 = if d.x > half {
+                            -1
+                        } else if d.x < -half {
+                            1
+                        } else {
+                            0
+                        };
+                        d.x += shift as f64 * length;
+                        let reach = ri + radius[ju] + cut_extra;
+                        let keep = !(glued_i & (inv_mass[ju] == 0.0))
+                            & (d.length_squared() < reach * reach);
+                        slots[kept.min(k)] = (j, shift);
+                        kept += keep as usize;
                     }
+                    m += kept;
                 }
+                let row = &mut row[..m];
                 row.sort_unstable_by_key(|a| a.0);
                 out.extend(row.iter().map(|&(j, s)| (i as u32, j, s)));
             }

@@ -1,6 +1,8 @@
 //! The grain pass: per-grain force sums (with the imports from other chunks and the bottom
 //! wall), the end of one step and the start of the next.
 
+use std::hint::select_unpredictable;
+
 use glam::DVec2;
 
 use super::PassResult;
@@ -196,7 +198,9 @@ fn forces_and_kicks<
     let p = c.pos[o];
     let im = c.inv_mass[o];
     // glued grains (inverse mass 0) are masked instead of skipped: no branch
-    let mobile = (im > 0.0) as u8 as f64;
+    // (`select_unpredictable`: LLVM turned `(im > 0.0) as u8 as f64` into a branch, which
+    // mispredicted at about every glued grain)
+    let mobile = select_unpredictable(im > 0.0, 1.0, 0.0);
     // the contact force of the step start (kept from the last pass): needed by the drag
     // path's correction, and by any pass that does not compute forces itself
     let f_old = if E::DRAG || !FORCES {
@@ -278,14 +282,17 @@ fn drift<M: ContactModel, E: ExternalForce, const START_NEXT: bool>(
     let mut x = p;
     if START_NEXT {
         if E::DRAG {
-            let mut v_end = v + a * dt;
-            let mut v_mean = v + a * h;
-            if im > 0.0 {
-                v_end += flow.dv;
-                v_mean += flow.dv_mean;
-                if E::RECORD {
-                    c.dva[o] += flow.dv;
-                }
+            // the flow of mobile grains only (a glued lane's flow is not read: it may hold
+            // anything); selects, not a branch, since glued grains are interleaved with
+            // mobile ones (a branch here mispredicted at about every glued grain)
+            let mobile = im > 0.0;
+            let v_free = v + a * dt;
+            let mut v_end = select_unpredictable(mobile, v_free + flow.dv, v_free);
+            let v_half = v + a * h;
+            let mut v_mean = select_unpredictable(mobile, v_half + flow.dv_mean, v_half);
+            if E::RECORD {
+                let acc = c.dva[o];
+                c.dva[o] = select_unpredictable(mobile, acc + flow.dv, acc);
             }
             x = p + v_mean * dt;
             let top = fl.height - r;
