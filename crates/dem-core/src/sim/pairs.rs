@@ -20,6 +20,8 @@ pub(crate) struct ChunkScratch {
     /// The touching pairs of this pass, ascending (the front of the buffer, written by the
     /// sweep).
     touching: Vec<Touch>,
+    /// Per touching pair of this pass: its distance and the distance's inverse.
+    dist: Vec<[f64; 2]>,
     /// The touching pairs of the last committed pass (chunk-local indices, ascending); `None`
     /// after a list rebuild or an import, when it is recovered from the episode peaks.
     prev: Option<Vec<u32>>,
@@ -197,7 +199,20 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
     };
     let m = sweep(geometry, &mut scr.touching);
     let touching = &scr.touching[..m];
-    // 2. forces, in pair order
+    // 2. the distances of the touching pairs and their inverses, in a loop of their own: the
+    // square root and the division head each contact's dependency chain, and in the force
+    // loop, at ~150 instructions per contact, the core's window holds fewer than two
+    // contacts; here it holds many, so their latencies overlap
+    if scr.dist.len() < m {
+        scr.dist.resize(m, [0.0; 2]);
+    }
+    let dist_inv = &mut scr.dist[..m];
+    for (t, di) in touching.iter().zip(dist_inv.iter_mut()) {
+        let dist = (t.d.x * t.d.x + t.d.y * t.d.y).sqrt();
+        *di = [dist, 1.0 / dist];
+    }
+    let dist_inv = &scr.dist[..m];
+    // 3. forces, in pair order
     for a in c.acc.iter_mut() {
         *a = Acc::default();
     }
@@ -215,13 +230,11 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
     let epoch = scr.epoch;
     let seen = &mut scr.seen[..if COMMIT { np } else { 0 }];
     let mut maxd = 0.0f64;
-    for t in touching {
+    for (t, &[dist, inv]) in touching.iter().zip(dist_inv) {
         let (k, i, j) = (t.k as usize, t.i as usize, t.j as usize);
         let ri = radius[i];
         let rj = radius[j];
         let (dx, dz) = (t.d.x, t.d.y);
-        let dist = (dx * dx + dz * dz).sqrt();
-        let inv = 1.0 / dist;
         let (nx, nz) = (dx * inv, dz * inv);
         let overlap = ri + rj - dist;
         // lever arms to the contact point in the middle of the overlap (l_i + l_j = dist):
