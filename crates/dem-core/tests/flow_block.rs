@@ -65,17 +65,23 @@ impl ExternalForce for TaggedReversed {
     }
 }
 
-/// 150 grains (blocks of 32, a tail of 22) with glued grains interleaved (every fifth) and a
-/// run of 40 glued grains (a block with no mobile grain), spread out so that few touch.
+/// Grains of [`dem`]: two blocks of [`FLOW_BLOCK`] and a tail.
+const N: usize = 2 * FLOW_BLOCK + 22;
+
+/// A run of glued grains that covers the second block (a block with no mobile grain).
+const GLUED_RUN: std::ops::Range<usize> = FLOW_BLOCK - 4..2 * FLOW_BLOCK + 2;
+
+/// [`N`] grains with glued grains interleaved (every fifth) and the run [`GLUED_RUN`],
+/// spread out so that few touch.
 fn dem() -> Dem<saltus_dem_core::contact::Linear> {
-    dem_of(150)
+    dem_of(N)
 }
 
 /// `n` grains laid out as in [`dem`] (rows of 60), with the tag k + 1 in `ext[0]`.
 fn dem_of(n: usize) -> Dem<saltus_dem_core::contact::Linear> {
     let mut g = Grains::default();
     for k in 0..n {
-        let glued = k % 5 == 0 || (60..100).contains(&k);
+        let glued = k % 5 == 0 || GLUED_RUN.contains(&k);
         let d = 0.8 + 0.4 * k as f64 / n as f64;
         g.push(
             k as u32,
@@ -90,6 +96,8 @@ fn dem_of(n: usize) -> Dem<saltus_dem_core::contact::Linear> {
     let params = DemParams {
         length: 90.0,
         height: 4.0 + 1.6 * (n / 60) as f64,
+        // no spatial re-sort: the blocks are those of the layout
+        sort_every: 0,
         ..Default::default()
     };
     Dem::new(LinearSpringDashpot::default().model().unwrap(), params, g).unwrap()
@@ -124,7 +132,26 @@ fn check_own_flows<E: ExternalForce>(force: &E) {
             assert_eq!(acc[i], DVec2::ZERO, "glued grain {} got a flow", g.id[i]);
         }
     }
-    assert_eq!((mobile, glued), (150 - 30 - 32, 62), "grains by kind");
+    let expected_glued = (0..N)
+        .filter(|&k| k % 5 == 0 || GLUED_RUN.contains(&k))
+        .count();
+    assert_eq!(
+        (mobile, glued),
+        (N - expected_glued, expected_glued),
+        "grains by kind"
+    );
+    // the layout has what this test is for: a block without mobile grains, mixed blocks
+    // and a tail
+    let glued_at = |i: usize| g.inv_mass[i] == 0.0;
+    assert!(
+        (FLOW_BLOCK..2 * FLOW_BLOCK).all(glued_at),
+        "an all-glued block"
+    );
+    assert!(
+        (0..FLOW_BLOCK).any(glued_at) && !(0..FLOW_BLOCK).all(glued_at),
+        "a mixed block"
+    );
+    assert_ne!(N % FLOW_BLOCK, 0, "a tail");
 }
 
 #[test]

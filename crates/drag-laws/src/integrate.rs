@@ -206,7 +206,7 @@ pub fn drag_step_in_profile<L: DragLaw + ?Sized, P: Fn(f64) -> f64>(
 }
 
 /// Grains per block of [`drag_steps_fast`].
-pub const BLOCK: usize = 32;
+pub const BLOCK: usize = 64;
 
 /// The inputs of [`drag_steps_fast`], one lane per grain, as columns (so that the lanes'
 /// arithmetic can run in SIMD registers: every field is a contiguous column, the grain

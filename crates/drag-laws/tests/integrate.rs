@@ -495,7 +495,7 @@ fn block_kernel_is_bitwise_the_per_grain_step_on_every_instruction_set() {
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(128))]
-    /// Any finite block (every law, 1–32 lanes, velocities and accelerations far beyond
+    /// Any finite block (every law, 1–BLOCK lanes, velocities and accelerations far beyond
     /// saltation, steps from 10⁻⁷ to 1, fast and stiff lanes mixed): the AVX2 build and the
     /// dispatch return bitwise the baseline build's results on every lane.
     #[test]

@@ -85,7 +85,7 @@ pub trait ExternalForce: Sync {
 }
 
 /// Most grains per call of [`ExternalForce::flow_lanes`] from the grain pass.
-pub const FLOW_BLOCK: usize = 32;
+pub const FLOW_BLOCK: usize = 64;
 
 /// The grains of one block of the grain pass, as columns (one lane per grain, so that an
 /// [`ExternalForce::flow_lanes`] can hand the columns as they are to a kernel that runs the
