@@ -74,11 +74,13 @@ const GLUED_RUN: std::ops::Range<usize> = FLOW_BLOCK - 4..2 * FLOW_BLOCK + 2;
 /// [`N`] grains with glued grains interleaved (every fifth) and the run [`GLUED_RUN`],
 /// spread out so that few touch.
 fn dem() -> Dem<saltus_dem_core::contact::Linear> {
-    dem_of(N)
+    dem_of(N, false)
 }
 
-/// `n` grains laid out as in [`dem`] (rows of 60), with the tag k + 1 in `ext[0]`.
-fn dem_of(n: usize) -> Dem<saltus_dem_core::contact::Linear> {
+/// `n` grains laid out as in [`dem`] (rows of 60), with the tag k + 1 in `ext[0]`; `sorted`:
+/// with the default spatial re-sort (at the first list build, then every few), else none
+/// (the blocks are then those of the layout).
+fn dem_of(n: usize, sorted: bool) -> Dem<saltus_dem_core::contact::Linear> {
     let mut g = Grains::default();
     for k in 0..n {
         let glued = k % 5 == 0 || GLUED_RUN.contains(&k);
@@ -96,8 +98,11 @@ fn dem_of(n: usize) -> Dem<saltus_dem_core::contact::Linear> {
     let params = DemParams {
         length: 90.0,
         height: 4.0 + 1.6 * (n / 60) as f64,
-        // no spatial re-sort: the blocks are those of the layout
-        sort_every: 0,
+        sort_every: if sorted {
+            DemParams::default().sort_every
+        } else {
+            0
+        },
         ..Default::default()
     };
     Dem::new(LinearSpringDashpot::default().model().unwrap(), params, g).unwrap()
@@ -151,7 +156,11 @@ fn check_own_flows<E: ExternalForce>(force: &E) {
         (0..FLOW_BLOCK).any(glued_at) && !(0..FLOW_BLOCK).all(glued_at),
         "a mixed block"
     );
-    assert_ne!(N % FLOW_BLOCK, 0, "a tail");
+    let tail = N - N % FLOW_BLOCK..N;
+    assert!(
+        !tail.is_empty() && tail.clone().any(glued_at) && !tail.clone().all(glued_at),
+        "a mixed tail"
+    );
 }
 
 #[test]
@@ -190,12 +199,17 @@ impl ExternalForce for IndexCheck {
 #[test]
 fn lanes_carry_their_grains_indices_in_every_chunk() {
     for threads in [1, 2] {
-        let mut d = dem_of(1100).with_threads(threads).unwrap();
-        // a first step builds the neighbour list, which re-sorts the grains; the checked
-        // step keeps their order (nothing moves out of its allowance in one step)
+        let mut d = dem_of(1100, true).with_threads(threads).unwrap();
+        // a first step builds the neighbour list, which re-sorts the grains (so that a lane
+        // carrying a grain's id or its place in the layout instead of its index would show);
+        // the checked step keeps their order (nothing moves out of its allowance in one step)
         d.run(1, &Tagged).unwrap();
         let tags: Vec<f64> = d.grains().ext.iter().map(|e| e[0]).collect();
         let ids = d.grains().id.clone();
+        assert!(
+            ids.iter().enumerate().any(|(k, &id)| id as usize != k),
+            "the first step re-sorted the grains"
+        );
         let mobile = d.grains().inv_mass.iter().filter(|&&m| m > 0.0).count();
         let force = IndexCheck {
             tags,
@@ -221,11 +235,19 @@ fn lanes_carry_their_grains_indices_in_every_chunk() {
     }
 }
 
+/// Over 300 steps, in the layout's blocks and with the grains re-sorted every few list
+/// builds.
 #[test]
 fn a_block_evaluation_of_its_own_gives_bitwise_the_per_grain_run() {
-    let (mut a, mut b) = (dem(), dem());
-    a.run(300, &Tagged).unwrap();
-    b.run(300, &TaggedReversed).unwrap();
-    assert_eq!(a.state_hash(), b.state_hash());
-    assert_eq!(a.take_external_accumulator(), b.take_external_accumulator());
+    for sorted in [false, true] {
+        let (mut a, mut b) = (dem_of(N, sorted), dem_of(N, sorted));
+        a.run(300, &Tagged).unwrap();
+        b.run(300, &TaggedReversed).unwrap();
+        assert_eq!(a.state_hash(), b.state_hash(), "sorted: {sorted}");
+        assert_eq!(
+            a.take_external_accumulator(),
+            b.take_external_accumulator(),
+            "sorted: {sorted}"
+        );
+    }
 }

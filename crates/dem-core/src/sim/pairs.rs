@@ -152,9 +152,11 @@ struct Geometry<'a> {
 /// Pair forces of one chunk, summed into the chunk's accumulators; contributions to grains
 /// of other chunks are exported. Returns (max overlap, contacts) and the exports.
 ///
-/// Two flat passes: a branch-free sweep over the chunk's pairs finds the touching ones (about
-/// half of the list with a 0.2 d skin, in no predictable pattern), then their forces are
-/// computed and their new histories and episode peaks written in place. Pairs that touched
+/// Three flat loops: a branch-free sweep over the chunk's pairs finds the touching ones (about
+/// half of the list with a 0.2 d skin, in no predictable pattern), a short loop computes
+/// their distances and inverses (the head of each contact's dependency chain, overlapped
+/// across contacts there), then their forces are computed and their new histories and
+/// episode peaks written in place. Pairs that touched
 /// at the last committed pass but no longer do are those of the last touching set without
 /// this pass's stamp (`ChunkScratch::seen`): their histories are reset and their contact
 /// episodes recorded, so that no pass over the whole list's histories is needed. Summation
