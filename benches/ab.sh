@@ -1,50 +1,76 @@
 #!/usr/bin/env bash
 # A/B timing of two builds on a shared machine: both run AT ONCE, each pinned to its own
 # core (taskset), cores swapped every round, so that a noisy neighbour slows both alike.
-# One-thread work only (each side gets one core). Sequential runs of one binary here swing
-# by 15-25 % within minutes; run side by side, the ratio B/A repeats to a few per cent.
+# One-thread work only (each side gets one core). Run one after the other, one binary's
+# rounds swing by 15-25 % here; side by side, B/A stays within a few hundredths for the
+# force pass and bench coupled (wider for 100 full steps: README, "Performance").
 #
 #   benches/ab.sh criterion BENCH_A BENCH_B FILTER ROUNDS
 #       two criterion bench executables (e.g. copies of target/release/deps/dem_kernels-*
 #       built from two commits), one benchmark id (regex, e.g. 'contact_forces/10000$');
 #       prints each round's median estimates and B/A
-#   benches/ab.sh coupled SALTUS_A SALTUS_B ROUNDS [bench coupled options...]
+#   benches/ab.sh coupled SALTUS_A SALTUS_B ROUNDS [bench coupled options but --threads]
 #       `saltus bench coupled --threads 1 --repeat 3` of two saltus binaries
 set -euo pipefail
-mode=${1:?mode: criterion or coupled}
+usage() {
+  sed -n '8,13p' "$0" >&2
+  exit 2
+}
+[ $# -ge 1 ] || usage
+mode=$1
 shift
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+# runs "$@" for side A on core $1 and side B on core $2 at once; fails if either fails
+pair() {
+  local ca=$1 cb=$2
+  shift 2
+  taskset -c "$ca" "${A[@]}" >"$work/a.txt" 2>&1 &
+  local pa=$!
+  local rb=0
+  taskset -c "$cb" "${B[@]}" >"$work/b.txt" 2>&1 || rb=$?
+  local ra=0
+  wait $pa || ra=$?
+  if [ $ra -ne 0 ] || [ $rb -ne 0 ]; then
+    echo "a side failed (A exit $ra, B exit $rb); its output:" >&2
+    tail -5 "$work/a.txt" "$work/b.txt" >&2
+    exit 1
+  fi
+}
 case "$mode" in
 criterion)
-  a=$1 b=$2 filter=$3 rounds=$4
+  [ $# -eq 4 ] || usage
+  filter=$3 rounds=$4
   for r in $(seq 1 "$rounds"); do
-    ca=$((r % 2)) cb=$((1 - r % 2))
-    taskset -c $ca "$a" --bench "$filter" --warm-up-time 1 --measurement-time 3 --noplot >/tmp/ab_a.txt 2>&1 &
-    taskset -c $cb "$b" --bench "$filter" --warm-up-time 1 --measurement-time 3 --noplot >/tmp/ab_b.txt 2>&1
-    wait
+    # each side its own criterion output folder (baselines and `change:` lines apart)
+    A=(env CRITERION_HOME="$work/crit-a" "$1" --bench "$filter" --warm-up-time 1 --measurement-time 3 --noplot)
+    B=(env CRITERION_HOME="$work/crit-b" "$2" --bench "$filter" --warm-up-time 1 --measurement-time 3 --noplot)
+    pair $((r % 2)) $((1 - r % 2))
     # criterion's first "time: [low median high]" (on the id's line when the id is short),
     # the median with its unit
     med() { grep -E 'time: +\[' "$1" | head -1 | sed 's/.*time: *\[//' | awk '{print $3, $4}'; }
-    ta=$(med /tmp/ab_a.txt)
-    tb=$(med /tmp/ab_b.txt)
+    ta=$(med "$work/a.txt" || true)
+    tb=$(med "$work/b.txt" || true)
+    if [ -z "$ta" ] || [ -z "$tb" ]; then
+      echo "no benchmark matched '$filter' (or criterion printed no time)" >&2
+      exit 1
+    fi
     echo "$r $ta $tb" | awk '
       function us(v, u) { return v * (u == "ns" ? 1e-3 : u == "ms" ? 1e3 : u == "s" ? 1e6 : 1) }
       { a = us($2, $3); b = us($4, $5); printf "round %d: A %.1f us, B %.1f us, B/A %.3f\n", $1, a, b, b / a }'
   done
   ;;
 coupled)
+  [ $# -ge 3 ] || usage
   a=$1 b=$2 rounds=$3
   shift 3
   for r in $(seq 1 "$rounds"); do
-    ca=$((r % 2)) cb=$((1 - r % 2))
-    taskset -c $ca "$a" bench coupled --repeat 3 --threads 1 "$@" >/tmp/ab_a.txt 2>&1 &
-    taskset -c $cb "$b" bench coupled --repeat 3 --threads 1 "$@" >/tmp/ab_b.txt 2>&1
-    wait
-    echo "round $r A: $(grep -E '^coupled' /tmp/ab_a.txt | sed 's/ list_builds.*//')"
-    echo "round $r B: $(grep -E '^coupled' /tmp/ab_b.txt | sed 's/ list_builds.*//')"
+    A=("$a" bench coupled --repeat 3 --threads 1 "$@")
+    B=("$b" bench coupled --repeat 3 --threads 1 "$@")
+    pair $((r % 2)) $((1 - r % 2))
+    echo "round $r A: $(grep -E '^coupled' "$work/a.txt" | sed 's/ list_builds.*//')"
+    echo "round $r B: $(grep -E '^coupled' "$work/b.txt" | sed 's/ list_builds.*//')"
   done
   ;;
-*)
-  echo "mode must be criterion or coupled" >&2
-  exit 2
-  ;;
+*) usage ;;
 esac
