@@ -55,7 +55,7 @@ fn kernels(c: &mut Criterion) {
             black_box(sum)
         })
     });
-    // the grain pass's way: lanes filled per block of BLOCK (64), then one kernel call per block
+    // the grain pass's way: lanes filled per block of BLOCK grains, then one kernel call per block
     let blocks = |b: &mut Bencher<'_>, kernel: &dyn Fn(&Lanes, usize, &mut LaneSteps)| {
         let mut lanes = Lanes::default();
         let mut out = LaneSteps::default();

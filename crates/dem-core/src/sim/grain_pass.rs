@@ -162,7 +162,7 @@ struct Tally {
 }
 
 /// A grain after its force sum and kicks, before its drift.
-#[derive(Clone, Copy, Default)]
+#[derive(Clone, Copy)]
 struct Kicked {
     /// Position at the step start.
     p: DVec2,
