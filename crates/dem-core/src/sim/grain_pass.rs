@@ -16,6 +16,8 @@ pub(crate) struct PassFlags {
     pub acc: DVec2,
     pub height: f64,
     pub bottom_wall: bool,
+    /// Run in the baseline build ([`crate::Dem::set_baseline_kernels`]).
+    pub baseline: bool,
 }
 
 /// One chunk of grains (all slices start at grain `base`).
@@ -54,6 +56,78 @@ pub(crate) struct GrainChunk<'a, M: ContactModel> {
 /// kept in `force`). Spin is always integrated by half kicks (no drag torque).
 #[inline(never)]
 pub(crate) fn grain_chunk<
+    M: ContactModel,
+    E: ExternalForce,
+    const FORCES: bool,
+    const KICK_END: bool,
+    const START_NEXT: bool,
+>(
+    model: &M,
+    ext: &E,
+    fl: &PassFlags,
+    c: GrainChunk<'_, M>,
+    scratch: &[ChunkScratch],
+) -> PassResult {
+    let op = ChunkOp::<M, E, FORCES, KICK_END, START_NEXT> {
+        model,
+        ext,
+        fl,
+        c,
+        scratch,
+    };
+    if fl.baseline {
+        pulp::Simd::vectorize(pulp::Scalar::new(), op)
+    } else {
+        pulp::Arch::new().dispatch(op)
+    }
+}
+
+/// [`grain_chunk`] as a [`pulp::WithSimd`] operation, compiled for the instruction set that
+/// [`pulp::Arch::dispatch`] chooses at run time (AVX2 with FMA where the CPU has them, else
+/// the baseline build), so that no `target-cpu` is needed. Same operations in the same order
+/// in every build, and Rust never fuses a multiply and an add by itself: the same bits
+/// (`tests/baseline_kernels.rs`). In the AVX2 build LLVM turns more of the pass into vector
+/// and VEX three-operand code (591 instead of 632 instructions per grain-step of the coupled
+/// default scene).
+struct ChunkOp<
+    'a,
+    'b,
+    M: ContactModel,
+    E: ExternalForce,
+    const FORCES: bool,
+    const KICK_END: bool,
+    const START_NEXT: bool,
+> {
+    model: &'a M,
+    ext: &'a E,
+    fl: &'a PassFlags,
+    c: GrainChunk<'b, M>,
+    scratch: &'a [ChunkScratch],
+}
+
+impl<
+    M: ContactModel,
+    E: ExternalForce,
+    const FORCES: bool,
+    const KICK_END: bool,
+    const START_NEXT: bool,
+> pulp::WithSimd for ChunkOp<'_, '_, M, E, FORCES, KICK_END, START_NEXT>
+{
+    type Output = PassResult;
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> PassResult {
+        grain_chunk_body::<M, E, FORCES, KICK_END, START_NEXT>(
+            self.model,
+            self.ext,
+            self.fl,
+            self.c,
+            self.scratch,
+        )
+    }
+}
+
+#[inline(always)]
+fn grain_chunk_body<
     M: ContactModel,
     E: ExternalForce,
     const FORCES: bool,
@@ -217,8 +291,12 @@ fn forces_and_kicks<
         let a = c.acc[o];
         let mut f = a.f;
         let mut tq = a.tq;
-        // non-short-circuit: one predictable branch (glued grains are interleaved)
-        if (p.y < r) & fl.bottom_wall & (im > 0.0) {
+        // one predictable branch on "mobile and below r" (glued grains are interleaved, so
+        // a test of either alone mispredicts): (r − z)·m⁻¹ > 0 is exactly
+        // (z < r) ∧ (m⁻¹ > 0) for finite r, z (a nonzero difference of two doubles is never
+        // small enough to underflow against m⁻¹), false for NaN as before; LLVM split the
+        // non-short-circuit `(z < r) & (m⁻¹ > 0)` into two branches in the AVX2 build
+        if fl.bottom_wall & ((r - p.y) * im > 0.0) {
             let overlap = r - p.y;
             // n = (0, −1) towards the wall, t = (−1, 0); the wall is at rest; the
             // contact point is on the wall, at lever arm z from the centre

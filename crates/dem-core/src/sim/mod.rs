@@ -69,6 +69,9 @@ pub struct Dem<M: ContactModel> {
     contacts: usize,
     stats: ContactStats,
     pool: Option<Arc<rayon::ThreadPool>>,
+    /// Run the grain pass in the baseline build even where the CPU has AVX2
+    /// ([`Dem::set_baseline_kernels`]).
+    baseline_kernels: bool,
 }
 
 /// Outcome of one pass.
@@ -193,6 +196,7 @@ impl<M: ContactModel> Dem<M> {
             contacts: 0,
             stats: ContactStats::default(),
             pool: None,
+            baseline_kernels: false,
         })
     }
 
@@ -205,6 +209,15 @@ impl<M: ContactModel> Dem<M> {
             .map_err(|e| DemError::Threads(e.to_string()))?;
         self.pool = Some(Arc::new(pool));
         Ok(self)
+    }
+
+    /// Runs the grain pass in the baseline build (SSE2 on x86-64) instead of the one chosen
+    /// at run time for the CPU (AVX2 with FMA where it has them, through `pulp`). Results
+    /// are bitwise the same either way (the same operations in the same order, and Rust
+    /// never fuses a multiply and an add by itself); this is for checking that, and for
+    /// timing the two builds against each other.
+    pub fn set_baseline_kernels(&mut self, baseline: bool) {
+        self.baseline_kernels = baseline;
     }
 
     /// The parameters.
@@ -384,6 +397,7 @@ impl<M: ContactModel> Dem<M> {
             acc: ext.body_acceleration(),
             height: self.params.height,
             bottom_wall: self.params.bottom_wall,
+            baseline: self.baseline_kernels,
         };
         let model = &self.model;
         let wall_pair = &self.wall_pair;

@@ -1,0 +1,131 @@
+//! The grain pass is compiled for the instruction set chosen at run time (`pulp`: AVX2 with
+//! FMA where the CPU has them) and gives bitwise what the baseline build gives: the same
+//! operations in the same order, no fused multiply-adds. Checked on a bed with the fluid's
+//! drag (`FluidForce`, the coupled runs' force: the grain pass's block hand-over and the
+//! drag kernel), with gravity only (the plain velocity-Verlet path), and on grains falling
+//! onto the bare bottom wall (the wall contact inside the grain pass), by the state hash
+//! (positions, velocities, spins, contact histories) and the force columns.
+//!
+//! On a CPU without AVX2 both runs use the baseline build and the test says so.
+
+use saltus::coupling::forces::{FluidForce, VelocityTable, drag_constants};
+use saltus::dem::bed::{Polydispersity, Uniform, glued_layer};
+use saltus::dem::contact::Linear;
+use saltus::dem::{DVec2, Dem, DemParams, ExternalForce, Gravity, LinearSpringDashpot};
+use saltus::drag::{Fluid, Spherical};
+use saltus::fluid::GridSpec;
+
+/// A bed of `layers` loose layers over a glued layer (`glued`), or with no glued layer on
+/// the bare wall; grains with random velocities up to `speed`.
+fn bed(length: f64, layers: usize, glued: bool, speed: f64) -> Dem<Linear> {
+    let poly = Polydispersity::default();
+    let mut rng = Uniform::new(7);
+    let mut g = if glued {
+        glued_layer(length, &poly, &mut rng, 0)
+    } else {
+        saltus::dem::Grains::default()
+    };
+    let n0 = g.len();
+    let nx = length as usize;
+    for k in 0..nx * layers {
+        let (col, row) = (k % nx, k / nx);
+        let x = (col as f64 + 0.5 + 0.5 * (row % 2) as f64) % length;
+        let z = if glued { 1.45 } else { 0.7 } + 0.9 * row as f64;
+        g.push(
+            (n0 + k) as u32,
+            DVec2::new(x, z),
+            DVec2::new(rng.range(-speed, speed), rng.range(-speed, speed)),
+            rng.range(-1.0, 1.0),
+            rng.range(0.8, 1.2),
+            false,
+        );
+    }
+    let model = LinearSpringDashpot {
+        stiffness: Some(2e4),
+        ..Default::default()
+    }
+    .model()
+    .expect("model");
+    let params = DemParams {
+        length,
+        height: 40.0,
+        dt: Some(2e-4),
+        ..Default::default()
+    };
+    Dem::new(model, params, g).expect("bed")
+}
+
+/// Runs `steps` steps of `dem` with `force` in the baseline build and in the dispatched one
+/// and asserts bitwise-equal states; returns the contacts seen at the end (so the caller can
+/// check that the case exercised what it is meant to).
+fn same_bits<E: ExternalForce>(
+    make: impl Fn() -> Dem<Linear>,
+    force: &E,
+    steps: u64,
+) -> (usize, u64) {
+    let mut base = make();
+    base.set_baseline_kernels(true);
+    let mut disp = make();
+    base.run(steps, force).expect("baseline run");
+    disp.run(steps, force).expect("dispatched run");
+    assert_eq!(
+        base.state_hash(),
+        disp.state_hash(),
+        "baseline and dispatched grain passes differ"
+    );
+    let (gb, gd) = (base.grains(), disp.grains());
+    for i in 0..gb.len() {
+        assert_eq!(
+            gb.force[i].to_array().map(f64::to_bits),
+            gd.force[i].to_array().map(f64::to_bits),
+            "force of grain {i}"
+        );
+        assert_eq!(
+            gb.torque[i].to_bits(),
+            gd.torque[i].to_bits(),
+            "torque of grain {i}"
+        );
+    }
+    (
+        disp.diagnostics().contacts,
+        disp.contact_stats().floor_contacts,
+    )
+}
+
+#[test]
+fn dispatched_grain_pass_is_bitwise_baseline() {
+    let avx2 = pulp::x86::V3::try_new().is_some();
+    if !avx2 {
+        eprintln!("no AVX2 on this CPU: both runs use the baseline build");
+    }
+    // the fluid's drag: a log-law wind from z = 6 over the bed, s = 2000, Ga = 10
+    let grid = GridSpec::default().build().expect("grid");
+    let u: Vec<f64> = grid
+        .centres()
+        .iter()
+        .map(|z| 6.3 / 0.4 * (1.0 + (z - 6.0).max(0.0)).ln())
+        .collect();
+    let table = VelocityTable::new(&grid, &u);
+    let law = Spherical::default();
+    let fluid = Fluid {
+        density: 1.0 / 2000.0,
+        viscosity: 2000f64.sqrt() / 10.0,
+    };
+    let wind = FluidForce {
+        law: &law,
+        table: &table,
+    };
+    let windy_bed = || {
+        let mut dem = bed(60.0, 6, true, 3.0);
+        dem.set_external_constants(|r| drag_constants(&law, fluid, r));
+        dem
+    };
+    let (contacts, _) = same_bits(windy_bed, &wind, 400);
+    assert!(contacts > 100, "the bed has contacts ({contacts})");
+    // gravity only
+    let (contacts, _) = same_bits(|| bed(60.0, 6, true, 3.0), &Gravity::default(), 400);
+    assert!(contacts > 100, "the bed has contacts ({contacts})");
+    // grains falling onto the bare wall (no glued layer)
+    let (_, floor) = same_bits(|| bed(40.0, 3, false, 1.0), &Gravity::default(), 1500);
+    assert!(floor > 0, "grains touched the bottom wall");
+}
