@@ -20,10 +20,9 @@ pub const SLAB_DEPTH: f64 = 1.0;
 pub struct VelocityTable {
     /// Interval start heights: 0, then the cell centres.
     z: Vec<f64>,
-    /// Velocity at the interval starts.
-    u: Vec<f64>,
-    /// Slope of each interval.
-    slope: Vec<f64>,
+    /// Per interval: its start height, the velocity there and its slope, side by side (one
+    /// bounds check and one cache line per look-up instead of three).
+    rows: Vec<[f64; 3]>,
     /// First interval of each bucket.
     bucket: Vec<u32>,
     inv_bucket: f64,
@@ -53,15 +52,14 @@ impl VelocityTable {
         let c = grid.centres();
         let n = c.len();
         self.z.clear();
-        self.u.clear();
-        self.slope.clear();
+        self.rows.clear();
         self.z.push(0.0);
-        self.u.push(0.0);
         self.z.extend_from_slice(c);
-        self.u.extend_from_slice(u);
         for k in 0..n {
-            self.slope
-                .push((self.u[k + 1] - self.u[k]) / (self.z[k + 1] - self.z[k]));
+            // velocity at the interval's start and end: 0 at z = 0, then the centres'
+            let (u0, u1) = (if k == 0 { 0.0 } else { u[k - 1] }, u[k]);
+            let (z0, z1) = (self.z[k], self.z[k + 1]);
+            self.rows.push([z0, u0, (u1 - u0) / (z1 - z0)]);
         }
         self.top = c[n - 1];
         self.u_top = u[n - 1];
@@ -91,8 +89,9 @@ impl VelocityTable {
             // (clamped: z a few ulps below the last uniform centre can round one past it;
             // through u32, whose saturating cast takes half the instructions of usize's and
             // gives the same index after the clamp: a table has fewer than 2³² intervals)
-            let k = (((zc * self.inv_dz + 0.5) as u32) as usize).min(self.slope.len() - 1);
-            return self.u[k] + self.slope[k] * (zc - self.z[k]);
+            let k = (((zc * self.inv_dz + 0.5) as u32) as usize).min(self.rows.len() - 1);
+            let [zk, uk, slope] = self.rows[k];
+            return uk + slope * (zc - zk);
         }
         self.at_above(z)
     }
@@ -108,7 +107,8 @@ impl VelocityTable {
         while z >= self.z[k + 1] {
             k += 1;
         }
-        self.u[k] + self.slope[k] * (z - self.z[k])
+        let [zk, uk, slope] = self.rows[k];
+        uk + slope * (z - zk)
     }
 }
 
@@ -162,7 +162,8 @@ impl<D: DragLaw> ExternalForce for FluidForce<'_, D> {
     /// (x ≥ `FAST_PATH_X`) is redone by [`FluidForce::flow`]. Bitwise what `flow` gives for
     /// finite results. Glued lanes run through the kernel too (cheaper than compacting the
     /// block; their results are not read).
-    #[inline]
+    // inlined into the grain pass, which is compiled for AVX2 where the CPU has it
+    #[inline(always)]
     fn flow_lanes(&self, g: &FlowLanes, n: usize, dt: f64, out: &mut FlowOut) {
         let n = n.min(BLOCK);
         let mut u_mid = [0.0; BLOCK];
@@ -189,7 +190,10 @@ impl<D: DragLaw> ExternalForce for FluidForce<'_, D> {
         drag_steps_fast_dispatch(self.law, lanes, n, dt, steps);
         // the mobile lanes off the fast path (none in saltation): one test per block, not a
         // branch per lane (glued lanes, interleaved, made that one mispredict)
-        let slow = (0..n).fold(false, |s, k| s | (g.mobile[k] & !fast[k]));
+        let slow = g.mobile[..n]
+            .iter()
+            .zip(&fast[..n])
+            .fold(false, |s, (&m, &f)| s | (m & !f));
         if slow {
             for k in 0..n {
                 if g.mobile[k] & !fast[k] {
