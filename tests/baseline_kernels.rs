@@ -11,7 +11,9 @@
 use saltus::coupling::forces::{FluidForce, VelocityTable, drag_constants};
 use saltus::dem::bed::{Polydispersity, Uniform, glued_layer};
 use saltus::dem::contact::Linear;
-use saltus::dem::{DVec2, Dem, DemParams, ExternalForce, Gravity, LinearSpringDashpot};
+use saltus::dem::{
+    DVec2, Dem, DemParams, ExternalForce, Gravity, LinearDamping, LinearSpringDashpot,
+};
 use saltus::drag::{Fluid, Spherical};
 use saltus::fluid::GridSpec;
 
@@ -56,13 +58,13 @@ fn bed(length: f64, layers: usize, glued: bool, speed: f64) -> Dem<Linear> {
 }
 
 /// Runs `steps` steps of `dem` with `force` in the baseline build and in the dispatched one
-/// and asserts bitwise-equal states; returns the contacts seen at the end (so the caller can
-/// check that the case exercised what it is meant to).
+/// and asserts bitwise-equal states; returns the dispatched run (so the caller can check that
+/// the case exercised what it is meant to).
 fn same_bits<E: ExternalForce>(
     make: impl Fn() -> Dem<Linear>,
     force: &E,
     steps: u64,
-) -> (usize, u64) {
+) -> Dem<Linear> {
     let mut base = make();
     base.set_baseline_kernels(true);
     let mut disp = make();
@@ -86,10 +88,12 @@ fn same_bits<E: ExternalForce>(
             "torque of grain {i}"
         );
     }
-    (
-        disp.diagnostics().contacts,
-        disp.contact_stats().floor_contacts,
-    )
+    disp
+}
+
+/// Pair contacts at the end of the run, and wall contacts over it.
+fn contacts(d: &Dem<Linear>) -> (usize, u64) {
+    (d.diagnostics().contacts, d.contact_stats().floor_contacts)
 }
 
 #[test]
@@ -120,12 +124,35 @@ fn dispatched_grain_pass_is_bitwise_baseline() {
         dem.set_external_constants(|r| drag_constants(&law, fluid, r));
         dem
     };
-    let (contacts, _) = same_bits(windy_bed, &wind, 400);
-    assert!(contacts > 100, "the bed has contacts ({contacts})");
+    let (pairs, _) = contacts(&same_bits(windy_bed, &wind, 400));
+    assert!(pairs > 100, "the bed has contacts ({pairs})");
     // gravity only
-    let (contacts, _) = same_bits(|| bed(60.0, 6, true, 3.0), &Gravity::default(), 400);
-    assert!(contacts > 100, "the bed has contacts ({contacts})");
-    // grains falling onto the bare wall (no glued layer)
-    let (_, floor) = same_bits(|| bed(40.0, 3, false, 1.0), &Gravity::default(), 1500);
-    assert!(floor > 0, "grains touched the bottom wall");
+    let (pairs, _) = contacts(&same_bits(
+        || bed(60.0, 6, true, 3.0),
+        &Gravity::default(),
+        400,
+    ));
+    assert!(pairs > 100, "the bed has contacts ({pairs})");
+    // grains falling onto the bare wall (no glued layer), with gravity only (the plain
+    // path) and with a velocity-dependent force (the block path, whose wall contacts are
+    // summed in a loop of their own): the wall holds them up on both
+    let damping = LinearDamping {
+        g: DVec2::new(0.0, -1.0),
+        rate: 0.5,
+    };
+    for d in [
+        same_bits(|| bed(40.0, 3, false, 1.0), &Gravity::default(), 1500),
+        same_bits(|| bed(40.0, 3, false, 1.0), &damping, 1500),
+    ] {
+        let (_, floor) = contacts(&d);
+        assert!(
+            floor > 1000,
+            "grains touched the bottom wall ({floor} wall contacts)"
+        );
+        let g = d.grains();
+        let lowest = (0..g.len())
+            .map(|i| g.pos[i].y - g.radius[i])
+            .fold(f64::INFINITY, f64::min);
+        assert!(lowest > -0.02, "a grain sank {lowest} d into the wall");
+    }
 }

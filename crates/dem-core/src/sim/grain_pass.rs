@@ -172,9 +172,17 @@ fn grain_chunk_body<
         while lo < n {
             let m = FLOW_BLOCK.min(n - lo);
             lanes.first = c.base + lo;
+            // the bottom wall's contacts first, in a loop of their own (rare, so its one
+            // branch is predicted), so that the loop of force sums and kicks below runs
+            // without a branch
+            if FORCES {
+                for o in lo..lo + m {
+                    wall_into_acc::<M, KICK_END>(model, fl, &mut c, o, &mut t);
+                }
+            }
             for k in 0..m {
                 let o = lo + k;
-                let g = forces_and_kicks::<M, E, FORCES, KICK_END, START_NEXT>(
+                let g = forces_and_kicks::<M, E, FORCES, KICK_END, START_NEXT, false>(
                     model, fl, &mut c, o, &mut t,
                 );
                 let grain = GrainRef {
@@ -204,7 +212,7 @@ fn grain_chunk_body<
         }
     } else {
         for o in 0..n {
-            let g = forces_and_kicks::<M, E, FORCES, KICK_END, START_NEXT>(
+            let g = forces_and_kicks::<M, E, FORCES, KICK_END, START_NEXT, true>(
                 model, fl, &mut c, o, &mut t,
             );
             drift::<M, E, START_NEXT>(fl, &mut c, o, g, Flow::default(), &mut t);
@@ -250,8 +258,9 @@ struct Kicked {
     im: f64,
 }
 
-/// Force sum of grain `o` (with the imports already in `acc` and the bottom wall), the end
-/// of its current step (`KICK_END`) and the spin half kick of the next (`START_NEXT`).
+/// Force sum of grain `o` (with the imports already in `acc`, and the bottom wall: added here
+/// when `WALL`, else already added by [`wall_into_acc`]), the end of its current step
+/// (`KICK_END`) and the spin half kick of the next (`START_NEXT`).
 #[inline(always)]
 fn forces_and_kicks<
     M: ContactModel,
@@ -259,6 +268,7 @@ fn forces_and_kicks<
     const FORCES: bool,
     const KICK_END: bool,
     const START_NEXT: bool,
+    const WALL: bool,
 >(
     model: &M,
     fl: &PassFlags,
@@ -267,8 +277,6 @@ fn forces_and_kicks<
     t: &mut Tally,
 ) -> Kicked {
     let h = 0.5 * fl.dt;
-    let dt = fl.dt;
-    let r = c.radius[o];
     let p = c.pos[o];
     let im = c.inv_mass[o];
     // glued grains (inverse mass 0) are masked instead of skipped: no branch
@@ -288,32 +296,12 @@ fn forces_and_kicks<
         (f_old, c.torque[o])
     };
     if FORCES {
-        let a = c.acc[o];
-        let mut f = a.f;
-        let mut tq = a.tq;
-        // one predictable branch on "mobile and below r" (glued grains are interleaved, so
-        // a test of either alone mispredicts): (r − z)·m⁻¹ > 0 is exactly
-        // (z < r) ∧ (m⁻¹ > 0) for finite r, z (a nonzero difference of two doubles is never
-        // small enough to underflow against m⁻¹), false for NaN as before; LLVM split the
-        // non-short-circuit `(z < r) & (m⁻¹ > 0)` into two branches in the AVX2 build
-        if fl.bottom_wall & ((r - p.y) * im > 0.0) {
-            let overlap = r - p.y;
-            // n = (0, −1) towards the wall, t = (−1, 0); the wall is at rest; the
-            // contact point is on the wall, at lever arm z from the centre
-            let vn = c.vel[o].y;
-            let vt = c.vel[o].x - c.spin[o] * p.y;
-            let mut wh = c.whist[o];
-            let (fnm, ft) = model.force(&c.wall_pair[o], overlap, vn, vt, &mut wh, dt);
-            if KICK_END {
-                c.whist[o] = wh;
-                t.floor += 1;
-            }
-            f += DVec2::new(-ft, fnm);
-            tq += p.y * ft;
-            t.maxd = t.maxd.max(overlap);
-        } else if KICK_END && c.whist[o] != M::History::default() {
-            c.whist[o] = M::History::default();
+        if WALL {
+            wall_into_acc::<M, KICK_END>(model, fl, c, o, t);
         }
+        let a = c.acc[o];
+        let f = a.f;
+        let tq = a.tq;
         fo = f;
         to = tq;
         // the drag path needs the step-start force at the next pass; the plain path only
@@ -340,6 +328,46 @@ fn forces_and_kicks<
         w += alpha * h;
     }
     Kicked { p, v, w, a, im }
+}
+
+/// The bottom wall's contact force on grain `o` added to its accumulator (before its force
+/// sum reads it: the same sums, `a.f + wall`, as when the wall was added inside the sum), or
+/// the wall history reset when the grain does not touch (`KICK_END`).
+#[inline(always)]
+fn wall_into_acc<M: ContactModel, const KICK_END: bool>(
+    model: &M,
+    fl: &PassFlags,
+    c: &mut GrainChunk<'_, M>,
+    o: usize,
+    t: &mut Tally,
+) {
+    let r = c.radius[o];
+    let p = c.pos[o];
+    let im = c.inv_mass[o];
+    // one predictable branch on "mobile and below r" (glued grains are interleaved, so a
+    // test of either alone mispredicts): (r − z)·m⁻¹ > 0 is exactly (z < r) ∧ (m⁻¹ > 0) for
+    // finite r, z (a nonzero difference of two doubles is never small enough to underflow
+    // against m⁻¹), false for NaN as before; LLVM split the non-short-circuit
+    // `(z < r) & (m⁻¹ > 0)` into two branches in the AVX2 build
+    if fl.bottom_wall & ((r - p.y) * im > 0.0) {
+        let overlap = r - p.y;
+        // n = (0, −1) towards the wall, t = (−1, 0); the wall is at rest; the contact point
+        // is on the wall, at lever arm z from the centre
+        let vn = c.vel[o].y;
+        let vt = c.vel[o].x - c.spin[o] * p.y;
+        let mut wh = c.whist[o];
+        let (fnm, ft) = model.force(&c.wall_pair[o], overlap, vn, vt, &mut wh, fl.dt);
+        if KICK_END {
+            c.whist[o] = wh;
+            t.floor += 1;
+        }
+        let a = &mut c.acc[o];
+        a.f += DVec2::new(-ft, fnm);
+        a.tq += p.y * ft;
+        t.maxd = t.maxd.max(overlap);
+    } else if KICK_END && c.whist[o] != M::History::default() {
+        c.whist[o] = M::History::default();
+    }
 }
 
 /// The drift of grain `o` (`START_NEXT`; with `flow`, the drag's share of the step, when
