@@ -3,8 +3,11 @@
 //! with fluid drag (the grain pass's drag branch and its blocks, `FluidForce::flow_lanes`:
 //! issue 10), whose excess over the plain integration is the drag path's cost per grain: the
 //! drag itself and the drag branch's extra grain-pass work (v(dt), the drag impulse, the
-//! block hand-over). Each kernel bench iterates one pass on an evolving state (the drift of
-//! a pass without forces), so read them as throughput of the pass, not of a physical state.
+//! block hand-over); and 100 full steps with drag, in the build chosen at run time (AVX2
+//! where the CPU has it) and in the baseline build (their ratio, in one process, is what the
+//! run-time dispatch of the grain pass buys). Each kernel bench iterates one pass on an
+//! evolving state (the drift of a pass without forces), so read them as throughput of the
+//! pass, not of a physical state.
 //!
 //! `cargo bench --bench dem_kernels`. In CI, `cargo test --benches` would run each once;
 //! timings are never asserted (the machines are shared).
@@ -119,6 +122,21 @@ fn kernels(c: &mut Criterion) {
         run.bench_with_input(BenchmarkId::new("100_steps", n), &n, |b, _| {
             b.iter(|| dem.run(100, &g).expect("run"))
         });
+        // full steps with drag (the coupled runs' grain pass: wall loop, force sums and
+        // kicks, drag block, drifts), in the build chosen at run time and in the baseline
+        // build (`Dem::set_baseline_kernels`), each on its own bed
+        run.bench_with_input(BenchmarkId::new("100_steps_with_drag", n), &n, |b, _| {
+            b.iter(|| windy.run(100, &wind).expect("run"))
+        });
+        let mut windy_base = bed(n);
+        windy_base.set_external_constants(|r| drag_constants(&law, fluid, r));
+        windy_base.set_baseline_kernels(true);
+        windy_base.run(50, &wind).expect("run");
+        run.bench_with_input(
+            BenchmarkId::new("100_steps_with_drag_baseline_build", n),
+            &n,
+            |b, _| b.iter(|| windy_base.run(100, &wind).expect("run")),
+        );
         run.finish();
     }
 }
