@@ -1,6 +1,6 @@
-//! The grain pass is compiled for the instruction set chosen at run time (`pulp`: AVX2 with
-//! FMA where the CPU has them) and gives bitwise what the baseline build gives: the same
-//! operations in the same order, no fused multiply-adds. Checked on a bed with the fluid's
+//! The pair kernel and the grain pass are compiled for the instruction set chosen at run time
+//! (`pulp`: AVX2 with FMA where the CPU has them) and give bitwise what the baseline build
+//! gives: the same operations in the same order, no fused multiply-adds. Checked on a bed with the fluid's
 //! drag (`FluidForce`, the coupled runs' force: the grain pass's block hand-over and the
 //! drag kernel), with gravity only (the plain velocity-Verlet path), and on grains falling
 //! onto the bare bottom wall (the wall contact inside the grain pass), by the state hash

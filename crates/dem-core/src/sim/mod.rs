@@ -69,8 +69,8 @@ pub struct Dem<M: ContactModel> {
     contacts: usize,
     stats: ContactStats,
     pool: Option<Arc<rayon::ThreadPool>>,
-    /// Run the grain pass in the baseline build even where the CPU has AVX2
-    /// ([`Dem::set_baseline_kernels`]).
+    /// Run the pair kernel and the grain pass in the baseline build even where the CPU has
+    /// AVX2 ([`Dem::set_baseline_kernels`]).
     baseline_kernels: bool,
 }
 
@@ -211,8 +211,8 @@ impl<M: ContactModel> Dem<M> {
         Ok(self)
     }
 
-    /// Runs the grain pass in the baseline build (SSE2 on x86-64) instead of the one chosen
-    /// at run time for the CPU (AVX2 with FMA where it has them, through `pulp`). Results
+    /// Runs the pair kernel and the grain pass in the baseline build (SSE2 on x86-64)
+    /// instead of the one chosen at run time for the CPU (AVX2 with FMA where it has them, through `pulp`). Results
     /// are bitwise the same either way (the same operations in the same order, and Rust
     /// never fuses a multiply and an add by itself); this is for checking that, and for
     /// timing the two builds against each other.
@@ -347,6 +347,7 @@ impl<M: ContactModel> Dem<M> {
             };
             let (pi, jp, pair) = (&list.pi, &list.jp, &list.pair);
             let length = self.params.length;
+            let baseline = self.baseline_kernels;
             self.scratch.resize_with(nchunks, ChunkScratch::default);
             let results: Vec<PassResult> = (
                 self.acc.par_chunks_mut(GRAIN_CHUNK),
@@ -375,9 +376,9 @@ impl<M: ContactModel> Dem<M> {
                         chunks: nchunks,
                     };
                     if KICK_END {
-                        pair_chunk::<M, true>(model, chunk, &cur, dt, scr)
+                        pair_chunk::<M, true>(model, chunk, &cur, dt, scr, baseline)
                     } else {
-                        pair_chunk::<M, false>(model, chunk, &cur, dt, scr)
+                        pair_chunk::<M, false>(model, chunk, &cur, dt, scr, baseline)
                     }
                 })
                 .collect();

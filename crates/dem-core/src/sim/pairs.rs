@@ -163,8 +163,50 @@ struct Geometry<'a> {
 /// order is the pair order: deterministic for a fixed chunk size. `COMMIT` (the end of a
 /// step) commits histories and episode diagnostics; without it (a force evaluation only)
 /// nothing but the accumulators is written.
+///
+/// Compiled for the instruction set chosen at run time (AVX2 with FMA where the CPU has them,
+/// through `pulp`; the baseline build when `baseline`): the same operations in the same order
+/// and no fused multiply-adds in either, so the same bits (`tests/baseline_kernels.rs`). The
+/// sweep stays a baseline function of its own (its loop is not vectorised either way).
 #[inline(never)]
 pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
+    model: &M,
+    c: PairChunk<'_, M>,
+    cur: &State<'_>,
+    dt: f64,
+    scr: &mut ChunkScratch,
+    baseline: bool,
+) -> PassResult {
+    struct Op<'a, 'b, M: ContactModel, const COMMIT: bool> {
+        model: &'a M,
+        c: PairChunk<'b, M>,
+        cur: &'a State<'a>,
+        dt: f64,
+        scr: &'a mut ChunkScratch,
+    }
+    impl<M: ContactModel, const COMMIT: bool> pulp::WithSimd for Op<'_, '_, M, COMMIT> {
+        type Output = PassResult;
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _s: S) -> PassResult {
+            pair_chunk_body::<M, COMMIT>(self.model, self.c, self.cur, self.dt, self.scr)
+        }
+    }
+    let op = Op::<M, COMMIT> {
+        model,
+        c,
+        cur,
+        dt,
+        scr,
+    };
+    if baseline {
+        pulp::Simd::vectorize(pulp::Scalar::new(), op)
+    } else {
+        pulp::Arch::new().dispatch(op)
+    }
+}
+
+#[inline(always)]
+fn pair_chunk_body<M: ContactModel, const COMMIT: bool>(
     model: &M,
     c: PairChunk<'_, M>,
     cur: &State<'_>,
