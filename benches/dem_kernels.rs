@@ -3,9 +3,10 @@
 //! with fluid drag (the grain pass's drag branch and its blocks, `FluidForce::flow_lanes`:
 //! issue 10), whose excess over the plain integration is the drag path's cost per grain: the
 //! drag itself and the drag branch's extra grain-pass work (v(dt), the drag impulse, the
-//! block hand-over); and 100 full steps with drag, in the build chosen at run time (AVX2
-//! where the CPU has it) and in the baseline build (their ratio, in one process, is what the
-//! run-time dispatch of the grain pass buys). Each kernel bench iterates one pass on an
+//! block hand-over); and 100 full steps with drag, with the DEM's kernels (pair kernel and
+//! grain pass) in the build chosen at run time (AVX2 where the CPU has it) and in the
+//! baseline build (their ratio, in one process, is what that run-time dispatch buys; the
+//! drag's own block kernel is AVX2 in both). Each kernel bench iterates one pass on an
 //! evolving state (the drift of a pass without forces), so read them as throughput of the
 //! pass, not of a physical state.
 //!
@@ -125,13 +126,19 @@ fn kernels(c: &mut Criterion) {
         // full steps with drag (the coupled runs' grain pass: wall loop, force sums and
         // kicks, drag block, drifts), in the build chosen at run time and in the baseline
         // build (`Dem::set_baseline_kernels`), each on its own bed
+        // (fresh beds after 50 steps each: `windy` has been through the passes above)
+        let windy_bed = |baseline: bool| {
+            let mut d = bed(n);
+            d.set_external_constants(|r| drag_constants(&law, fluid, r));
+            d.set_baseline_kernels(baseline);
+            d.run(50, &wind).expect("run");
+            d
+        };
+        let mut windy_run = windy_bed(false);
         run.bench_with_input(BenchmarkId::new("100_steps_with_drag", n), &n, |b, _| {
-            b.iter(|| windy.run(100, &wind).expect("run"))
+            b.iter(|| windy_run.run(100, &wind).expect("run"))
         });
-        let mut windy_base = bed(n);
-        windy_base.set_external_constants(|r| drag_constants(&law, fluid, r));
-        windy_base.set_baseline_kernels(true);
-        windy_base.run(50, &wind).expect("run");
+        let mut windy_base = windy_bed(true);
         run.bench_with_input(
             BenchmarkId::new("100_steps_with_drag_baseline_build", n),
             &n,

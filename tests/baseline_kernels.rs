@@ -1,12 +1,18 @@
-//! The pair kernel and the grain pass are compiled for the instruction set chosen at run time
-//! (`pulp`: AVX2 with FMA where the CPU has them) and give bitwise what the baseline build
-//! gives: the same operations in the same order, no fused multiply-adds. Checked on a bed with the fluid's
-//! drag (`FluidForce`, the coupled runs' force: the grain pass's block hand-over and the
-//! drag kernel), with gravity only (the plain velocity-Verlet path), and on grains falling
-//! onto the bare bottom wall (the wall contact inside the grain pass), by the state hash
-//! (positions, velocities, spins, contact histories) and the force columns.
+//! The pair kernel and the grain pass are compiled for the instruction set chosen at run
+//! time (`pulp`: x86-64-v3, i.e. AVX2 with FMA, where the CPU has it) and give bitwise what
+//! the baseline build gives: the same operations in the same order, no fused multiply-adds.
+//! Checked on a bed with the fluid's drag (`FluidForce`, the coupled runs' force: the grain
+//! pass's block hand-over, the drag kernel, the recorded drag impulses), with gravity only
+//! (the plain velocity-Verlet path), and on grains falling onto the bare bottom wall, with
+//! gravity and with a velocity-dependent force (the wall contact on both grain-pass paths),
+//! by the state hash (positions, velocities, spins, contact histories), the force columns
+//! and the recorded impulses. The beds span two grain chunks, so pairs across the chunk
+//! boundary (exports and imports) are compared too. (`set_baseline_kernels` covers the DEM's
+//! kernels only: the drag's block kernel is AVX2 in both runs; drag-laws' `block_kernel_*`
+//! tests compare its builds.)
 //!
-//! On a CPU without AVX2 both runs use the baseline build and the test says so.
+//! On a CPU without AVX2 (or off x86-64) both runs use the baseline build, so the test
+//! cannot tell them apart; it prints that (`cargo test -- --nocapture` shows it).
 
 use saltus::coupling::forces::{FluidForce, VelocityTable, drag_constants};
 use saltus::dem::bed::{Polydispersity, Uniform, glued_layer};
@@ -70,6 +76,23 @@ fn same_bits<E: ExternalForce>(
     let mut disp = make();
     base.run(steps, force).expect("baseline run");
     disp.run(steps, force).expect("dispatched run");
+    assert!(
+        disp.grains().len() > saltus::dem::GRAIN_CHUNK,
+        "the bed spans two grain chunks"
+    );
+    // the velocity changes by the velocity-dependent force (what the fluid receives)
+    let (ab, ad) = (
+        base.take_external_accumulator(),
+        disp.take_external_accumulator(),
+    );
+    assert_eq!(ab.len(), ad.len());
+    for i in 0..ab.len() {
+        assert_eq!(
+            ab[i].to_array().map(f64::to_bits),
+            ad[i].to_array().map(f64::to_bits),
+            "recorded impulse of grain {i}"
+        );
+    }
     assert_eq!(
         base.state_hash(),
         disp.state_hash(),
@@ -97,8 +120,11 @@ fn contacts(d: &Dem<Linear>) -> (usize, u64) {
 }
 
 #[test]
-fn dispatched_grain_pass_is_bitwise_baseline() {
+fn dispatched_kernels_are_bitwise_baseline() {
+    #[cfg(target_arch = "x86_64")]
     let avx2 = pulp::x86::V3::try_new().is_some();
+    #[cfg(not(target_arch = "x86_64"))]
+    let avx2 = false;
     if !avx2 {
         eprintln!("no AVX2 on this CPU: both runs use the baseline build");
     }
@@ -120,7 +146,7 @@ fn dispatched_grain_pass_is_bitwise_baseline() {
         table: &table,
     };
     let windy_bed = || {
-        let mut dem = bed(60.0, 6, true, 3.0);
+        let mut dem = bed(90.0, 6, true, 3.0);
         dem.set_external_constants(|r| drag_constants(&law, fluid, r));
         dem
     };
@@ -128,7 +154,7 @@ fn dispatched_grain_pass_is_bitwise_baseline() {
     assert!(pairs > 100, "the bed has contacts ({pairs})");
     // gravity only
     let (pairs, _) = contacts(&same_bits(
-        || bed(60.0, 6, true, 3.0),
+        || bed(90.0, 6, true, 3.0),
         &Gravity::default(),
         400,
     ));
@@ -141,8 +167,8 @@ fn dispatched_grain_pass_is_bitwise_baseline() {
         rate: 0.5,
     };
     for d in [
-        same_bits(|| bed(40.0, 3, false, 1.0), &Gravity::default(), 1500),
-        same_bits(|| bed(40.0, 3, false, 1.0), &damping, 1500),
+        same_bits(|| bed(90.0, 6, false, 1.0), &Gravity::default(), 1500),
+        same_bits(|| bed(90.0, 6, false, 1.0), &damping, 1500),
     ] {
         let (_, floor) = contacts(&d);
         assert!(

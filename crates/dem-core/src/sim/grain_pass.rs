@@ -83,12 +83,11 @@ pub(crate) fn grain_chunk<
 }
 
 /// [`grain_chunk`] as a [`pulp::WithSimd`] operation, compiled for the instruction set that
-/// [`pulp::Arch::dispatch`] chooses at run time (AVX2 with FMA where the CPU has them, else
-/// the baseline build), so that no `target-cpu` is needed. Same operations in the same order
-/// in every build, and Rust never fuses a multiply and an add by itself: the same bits
-/// (`tests/baseline_kernels.rs`). In the AVX2 build LLVM turns more of the pass into vector
-/// and VEX three-operand code (591 instead of 632 instructions per grain-step of the coupled
-/// default scene).
+/// [`pulp::Arch::dispatch`] chooses at run time (x86-64-v3: AVX2, FMA, BMI1/2 and the rest,
+/// where the CPU has them, else the baseline build), so that no `target-cpu` is needed.
+/// Same operations in the same order in every build, and Rust never fuses a multiply and an
+/// add by itself: the same bits (`tests/baseline_kernels.rs`). In the AVX2 build LLVM turns more of the pass into vector
+/// and VEX three-operand code (README, "Performance", for the instruction counts).
 struct ChunkOp<
     'a,
     'b,
@@ -345,10 +344,13 @@ fn wall_into_acc<M: ContactModel, const KICK_END: bool>(
     let p = c.pos[o];
     let im = c.inv_mass[o];
     // one predictable branch on "mobile and below r" (glued grains are interleaved, so a
-    // test of either alone mispredicts): (r − z)·m⁻¹ > 0 is exactly (z < r) ∧ (m⁻¹ > 0) for
-    // finite r, z (a nonzero difference of two doubles is never small enough to underflow
-    // against m⁻¹), false for NaN as before; LLVM split the non-short-circuit
-    // `(z < r) & (m⁻¹ > 0)` into two branches in the AVX2 build
+    // test of either alone mispredicts; LLVM split the non-short-circuit
+    // `(z < r) & (m⁻¹ > 0)` into two branches in the AVX2 build): (r − z)·m⁻¹ > 0 is
+    // (z < r) ∧ (m⁻¹ > 0) whenever m⁻¹ ≥ 0 (the grains' columns hold 1/m or 0) and the
+    // product does not underflow to 0, i.e. for m⁻¹ = 0 or (r − z)·m⁻¹ above ~5·10⁻³²⁴:
+    // with r − z ≥ 2⁻⁵⁴ r (the subtraction of two nearby doubles is exact) and
+    // r·m⁻¹ = 3/(π d²) (density 1), that fails only for grains larger than ~10¹⁵³ d; NaN
+    // and ±∞ give the old answers
     if fl.bottom_wall & ((r - p.y) * im > 0.0) {
         let overlap = r - p.y;
         // n = (0, −1) towards the wall, t = (−1, 0); the wall is at rest; the contact point

@@ -212,10 +212,12 @@ impl<M: ContactModel> Dem<M> {
     }
 
     /// Runs the pair kernel and the grain pass in the baseline build (SSE2 on x86-64)
-    /// instead of the one chosen at run time for the CPU (AVX2 with FMA where it has them, through `pulp`). Results
-    /// are bitwise the same either way (the same operations in the same order, and Rust
-    /// never fuses a multiply and an add by itself); this is for checking that, and for
-    /// timing the two builds against each other.
+    /// instead of the one chosen at run time for the CPU (x86-64-v3, i.e. AVX2 with FMA,
+    /// where it has them, through `pulp`). Results are bitwise the same either way (the same
+    /// operations in the same order, and Rust never fuses a multiply and an add by itself);
+    /// this is for checking that, and for timing the builds against each other. A
+    /// velocity-dependent force's own kernels keep their own dispatch (the coupled runs'
+    /// drag block kernel stays AVX2).
     pub fn set_baseline_kernels(&mut self, baseline: bool) {
         self.baseline_kernels = baseline;
     }
