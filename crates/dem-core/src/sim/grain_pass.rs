@@ -86,8 +86,9 @@ pub(crate) fn grain_chunk<
 /// [`pulp::Arch::dispatch`] chooses at run time (x86-64-v3: AVX2, FMA, BMI1/2 and the rest,
 /// where the CPU has them, else the baseline build), so that no `target-cpu` is needed.
 /// Same operations in the same order in every build, and Rust never fuses a multiply and an
-/// add by itself: the same bits (`tests/baseline_kernels.rs`). In the AVX2 build LLVM turns more of the pass into vector
-/// and VEX three-operand code (README, "Performance", for the instruction counts).
+/// add by itself: the same bits (`tests/baseline_kernels.rs`). In the AVX2 build LLVM turns
+/// more of the pass into vector and VEX three-operand code (README, "Performance", for the
+/// instruction counts).
 struct ChunkOp<
     'a,
     'b,
