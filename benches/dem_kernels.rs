@@ -16,13 +16,15 @@
 use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use saltus::coupling::forces::{FluidForce, VelocityTable, drag_constants};
+use saltus::coupling::forces::{FluidForce, drag_constants};
 use saltus::dem::bed::{Polydispersity, Uniform, glued_layer};
 use saltus::dem::contact::Linear;
 use saltus::dem::neighbor::{self, ListGeometry};
 use saltus::dem::{DVec2, Dem, DemParams, Gravity, LinearSpringDashpot, Tangential};
-use saltus::drag::{Fluid, Spherical};
-use saltus::fluid::GridSpec;
+use saltus::drag::Spherical;
+
+#[path = "../tests/support/wind.rs"]
+mod wind;
 
 /// A dense 10-layer bed of `n` grains on a slightly compressed staggered lattice (about two
 /// contacts per grain, like a settled bed) over a glued layer, with small random velocities.
@@ -73,18 +75,9 @@ fn kernels(c: &mut Criterion) {
     let g = Gravity::default();
     // a log-law wind from z = 8 (inside the top layers of the bed, whose surface is near
     // z = 10), s = 2000, Ga = 10 in internal units, the default drag law
-    let grid = GridSpec::default().build().expect("grid");
-    let u: Vec<f64> = grid
-        .centres()
-        .iter()
-        .map(|z| 6.3 / 0.4 * (1.0 + (z - 8.0).max(0.0)).ln())
-        .collect();
-    let table = VelocityTable::new(&grid, &u);
+    let table = wind::log_law(8.0);
     let law = Spherical::default();
-    let fluid = Fluid {
-        density: 1.0 / 2000.0,
-        viscosity: 2000f64.sqrt() / 10.0,
-    };
+    let fluid = wind::fluid();
     let wind = FluidForce {
         law: &law,
         table: &table,

@@ -14,14 +14,16 @@
 //! On a CPU without AVX2 (or off x86-64) both runs use the baseline build, so the test
 //! cannot tell them apart; it prints that (`cargo test -- --nocapture` shows it).
 
-use saltus::coupling::forces::{FluidForce, VelocityTable, drag_constants};
+use saltus::coupling::forces::{FluidForce, drag_constants};
 use saltus::dem::bed::{Polydispersity, Uniform, glued_layer};
 use saltus::dem::contact::Linear;
 use saltus::dem::{
     DVec2, Dem, DemParams, ExternalForce, Gravity, LinearDamping, LinearSpringDashpot,
 };
-use saltus::drag::{Fluid, Spherical};
-use saltus::fluid::GridSpec;
+use saltus::drag::Spherical;
+
+#[path = "support/wind.rs"]
+mod wind;
 
 /// A bed of `layers` loose layers over a glued layer (`glued`), or with no glued layer on
 /// the bare wall; grains with random velocities up to `speed`.
@@ -129,18 +131,9 @@ fn dispatched_kernels_are_bitwise_baseline() {
         eprintln!("no AVX2 on this CPU: both runs use the baseline build");
     }
     // the fluid's drag: a log-law wind from z = 6 over the bed, s = 2000, Ga = 10
-    let grid = GridSpec::default().build().expect("grid");
-    let u: Vec<f64> = grid
-        .centres()
-        .iter()
-        .map(|z| 6.3 / 0.4 * (1.0 + (z - 6.0).max(0.0)).ln())
-        .collect();
-    let table = VelocityTable::new(&grid, &u);
+    let table = wind::log_law(6.0);
     let law = Spherical::default();
-    let fluid = Fluid {
-        density: 1.0 / 2000.0,
-        viscosity: 2000f64.sqrt() / 10.0,
-    };
+    let fluid = wind::fluid();
     let wind = FluidForce {
         law: &law,
         table: &table,

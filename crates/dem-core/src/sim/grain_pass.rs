@@ -75,11 +75,7 @@ pub(crate) fn grain_chunk<
         c,
         scratch,
     };
-    if fl.baseline {
-        pulp::Simd::vectorize(pulp::Scalar::new(), op)
-    } else {
-        pulp::Arch::new().dispatch(op)
-    }
+    super::run_kernel(fl.baseline, op)
 }
 
 /// [`grain_chunk`] as a [`pulp::WithSimd`] operation, compiled for the instruction set that
@@ -157,6 +153,16 @@ fn grain_chunk_body<
     }
     let mut t = Tally::default();
     let n = c.pos.len();
+    if FORCES {
+        // the bottom wall's contacts first, in a loop of their own over the chunk (rare, so
+        // its one branch is predicted), added to the accumulators before any force sum reads
+        // them: the loops of force sums and kicks below then run without a branch. A grain's
+        // wall contact reads only its own position, velocity, spin and wall history, which
+        // no force sum writes (its drift does, after), so it sees what it saw before.
+        for o in 0..n {
+            wall_into_acc::<M, KICK_END>(model, fl, &mut c, o, &mut t);
+        }
+    }
     if E::DRAG && START_NEXT {
         // In blocks: the per-grain force sums and kicks, written as columns, then the drag of
         // the whole block in one tight loop over the columns (no dependency between grains:
@@ -172,19 +178,9 @@ fn grain_chunk_body<
         while lo < n {
             let m = FLOW_BLOCK.min(n - lo);
             lanes.first = c.base + lo;
-            // the bottom wall's contacts first, in a loop of their own (rare, so its one
-            // branch is predicted), so that the loop of force sums and kicks below runs
-            // without a branch
-            if FORCES {
-                for o in lo..lo + m {
-                    wall_into_acc::<M, KICK_END>(model, fl, &mut c, o, &mut t);
-                }
-            }
             for k in 0..m {
                 let o = lo + k;
-                let g = forces_and_kicks::<M, E, FORCES, KICK_END, START_NEXT, false>(
-                    model, fl, &mut c, o, &mut t,
-                );
+                let g = forces_and_kicks::<M, E, FORCES, KICK_END, START_NEXT>(fl, &mut c, o);
                 let grain = GrainRef {
                     index: c.base + o,
                     pos: g.p,
@@ -212,9 +208,7 @@ fn grain_chunk_body<
         }
     } else {
         for o in 0..n {
-            let g = forces_and_kicks::<M, E, FORCES, KICK_END, START_NEXT, true>(
-                model, fl, &mut c, o, &mut t,
-            );
+            let g = forces_and_kicks::<M, E, FORCES, KICK_END, START_NEXT>(fl, &mut c, o);
             drift::<M, E, START_NEXT>(fl, &mut c, o, g, Flow::default(), &mut t);
         }
     }
@@ -258,9 +252,9 @@ struct Kicked {
     im: f64,
 }
 
-/// Force sum of grain `o` (with the imports already in `acc`, and the bottom wall: added here
-/// when `WALL`, else already added by [`wall_into_acc`]), the end of its current step
-/// (`KICK_END`) and the spin half kick of the next (`START_NEXT`).
+/// Force sum of grain `o` (with the imports and the bottom wall, [`wall_into_acc`], already in
+/// `acc`), the end of its current step (`KICK_END`) and the spin half kick of the next
+/// (`START_NEXT`).
 #[inline(always)]
 fn forces_and_kicks<
     M: ContactModel,
@@ -268,13 +262,10 @@ fn forces_and_kicks<
     const FORCES: bool,
     const KICK_END: bool,
     const START_NEXT: bool,
-    const WALL: bool,
 >(
-    model: &M,
     fl: &PassFlags,
     c: &mut GrainChunk<'_, M>,
     o: usize,
-    t: &mut Tally,
 ) -> Kicked {
     let h = 0.5 * fl.dt;
     let p = c.pos[o];
@@ -296,9 +287,6 @@ fn forces_and_kicks<
         (f_old, c.torque[o])
     };
     if FORCES {
-        if WALL {
-            wall_into_acc::<M, KICK_END>(model, fl, c, o, t);
-        }
         let a = c.acc[o];
         let f = a.f;
         let tq = a.tq;

@@ -74,6 +74,17 @@ pub struct Dem<M: ContactModel> {
     baseline_kernels: bool,
 }
 
+/// Runs a kernel in the build [`pulp::Arch::dispatch`] chooses for the CPU (x86-64-v3 where
+/// it has it), or in the baseline build when `baseline` ([`Dem::set_baseline_kernels`]).
+#[inline(always)]
+fn run_kernel<Op: pulp::WithSimd>(baseline: bool, op: Op) -> Op::Output {
+    if baseline {
+        pulp::Simd::vectorize(pulp::Scalar::new(), op)
+    } else {
+        pulp::Arch::new().dispatch(op)
+    }
+}
+
 /// Outcome of one pass.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct PassResult {

@@ -198,11 +198,7 @@ pub(crate) fn pair_chunk<M: ContactModel, const COMMIT: bool>(
         dt,
         scr,
     };
-    if baseline {
-        pulp::Simd::vectorize(pulp::Scalar::new(), op)
-    } else {
-        pulp::Arch::new().dispatch(op)
-    }
+    super::run_kernel(baseline, op)
 }
 
 #[inline(always)]
