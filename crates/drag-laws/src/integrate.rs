@@ -145,11 +145,35 @@ fn ere(
     par: (f64, f64),
     perp: (f64, f64),
 ) -> DragStep {
+    ere_finish(y0, w2, a, r, t, par, perp, ere_ratio(y0, w2, a, r))
+}
+
+/// The first half of [`ere`]: F·y₀/|y₀|² with F = −a − A(y₀), the length of F's component
+/// along y₀ in units of y₀ (its one division). Apart so that the block kernel can run it
+/// over all lanes in a loop of its own ([`drag_steps_fast`]).
+#[inline(always)]
+fn ere_ratio(y0: DVec2, w2: f64, a: DVec2, r: DragRates) -> f64 {
     let f = -a - r.phi * y0;
+    f.dot(y0) / w2
+}
+
+/// The rest of [`ere`], from `q` = [`ere_ratio`].
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn ere_finish(
+    y0: DVec2,
+    w2: f64,
+    a: DVec2,
+    r: DragRates,
+    t: f64,
+    par: (f64, f64),
+    perp: (f64, f64),
+    q: f64,
+) -> DragStep {
     // component of F along y₀ (none when y₀ = 0: the Jacobian is then isotropic, φ I);
     // selected after the division rather than branched around it, so that a block of
     // grains runs without a branch ([`drag_steps_fast`])
-    let proj = y0 * (f.dot(y0) / w2);
+    let proj = y0 * q;
     let f_par = DVec2::select(glam::BVec2::splat(w2 > 0.0), proj, DVec2::ZERO);
     let py = r.phi * y0;
     let (e1p, e2p) = par;
@@ -380,21 +404,68 @@ pub fn drag_steps_fast<L: DragLaw + ?Sized>(
     out: LaneOut<'_>,
 ) {
     let n = n.min(BLOCK);
+    // Three loops over the lanes, each lane through the same operations as
+    // `drag_step_in_profile`'s fast path. One loop holding a lane's whole step was bound by
+    // its dependency chain (two square roots, then the division, then the step: ~100
+    // cycles for ~170 instructions per 4 lanes, fewer than two iterations in the core's
+    // window); split at the square roots and at the division, each short loop has many
+    // iterations in flight and runs at the units' throughput. The output columns carry the
+    // intermediate values between the loops (every lane is read before it is written): no
+    // scratch to zero per block.
+    let y0_of = |k: usize| DVec2::new(lanes.u_mid[k] - lanes.vx[k], -lanes.vz[k]);
+    let a_of = |k: usize| DVec2::new(lanes.ax[k], lanes.az[k]);
+    let LaneOut {
+        dv_x: w2s,
+        dv_z: phis,
+        mean_x: slopes,
+        mean_z: qs,
+        fast,
+    } = out;
+    // 1. the relative speed and the law's rates (its square roots)
     for k in 0..n {
         // y₀ = (u_mid − v_x, −v_z), as in `drag_step_in_profile`
-        let y0 = DVec2::new(lanes.u_mid[k] - lanes.vx[k], -lanes.vz[k]);
-        let a = DVec2::new(lanes.ax[k], lanes.az[k]);
-        let w2 = y0.length_squared();
+        let w2 = y0_of(k).length_squared();
         let c = GrainConstants([lanes.c[0][k], lanes.c[1][k], lanes.c[2][k], lanes.c[3][k]]);
         let r = law.rates(w2.sqrt(), &c);
+        w2s[k] = w2;
+        phis[k] = r.phi;
+        slopes[k] = r.slope;
+    }
+    // 2. the division of the ERE step
+    for k in 0..n {
+        let r = DragRates {
+            phi: phis[k],
+            slope: slopes[k],
+        };
+        qs[k] = ere_ratio(y0_of(k), w2s[k], a_of(k), r);
+    }
+    // 3. the series and the step, written over the intermediate columns
+    for k in 0..n {
+        let (w2, r, q) = (
+            w2s[k],
+            DragRates {
+                phi: phis[k],
+                slope: slopes[k],
+            },
+            qs[k],
+        );
         let xp = r.slope * dt;
         let xo = r.phi * dt;
-        out.fast[k] = xp.max(xo) < FAST_PATH_X;
-        let st = ere(y0, w2, a, r, dt, e12_series(xp), e12_series(xo));
-        out.dv_x[k] = st.dv.x;
-        out.dv_z[k] = st.dv.y;
-        out.mean_x[k] = st.dv_mean.x;
-        out.mean_z[k] = st.dv_mean.y;
+        fast[k] = xp.max(xo) < FAST_PATH_X;
+        let st = ere_finish(
+            y0_of(k),
+            w2,
+            a_of(k),
+            r,
+            dt,
+            e12_series(xp),
+            e12_series(xo),
+            q,
+        );
+        w2s[k] = st.dv.x;
+        phis[k] = st.dv.y;
+        slopes[k] = st.dv_mean.x;
+        qs[k] = st.dv_mean.y;
     }
 }
 
