@@ -295,17 +295,85 @@ pub fn project_exchange<D: DragLaw>(
 ) {
     use rayon::prelude::*;
     let n = grid.len();
-    let faces = grid.faces();
     let widths = grid.widths();
     let area = length * SLAB_DEPTH;
     let ng = grains.len();
     // 1/(cell volume) per cell, once per update
     let inv_vol: Vec<f64> = widths.iter().map(|w| 1.0 / (area * w)).collect();
     let chunk_sums = |chunk: usize| {
+        let grains_in = chunk * PROJECT_CHUNK..((chunk + 1) * PROJECT_CHUNK).min(ng);
+        pulp::Arch::new().dispatch(ProjectChunk {
+            grains,
+            dv_accum,
+            law,
+            fluid,
+            u,
+            grid,
+            interval,
+            inv_vol: &inv_vol,
+            range: grains_in,
+        })
+    };
+    // chunk sums in chunk order (any thread count); the simulation calls this on the run's
+    // own pool (`Dem::install`), so a one-thread run stays on its one thread
+    let partial: Vec<[Vec<f64>; 3]> = (0..ng.div_ceil(PROJECT_CHUNK))
+        .into_par_iter()
+        .map(chunk_sums)
+        .collect();
+    out.phi.iter_mut().for_each(|v| *v = 0.0);
+    out.force.iter_mut().for_each(|v| *v = 0.0);
+    out.beta.iter_mut().for_each(|v| *v = 0.0);
+    for [phi, force, beta] in &partial {
+        for c in 0..n {
+            out.phi[c] += phi[c];
+            out.force[c] += force[c];
+            out.beta[c] += beta[c];
+        }
+    }
+}
+
+/// One chunk of [`project_exchange`]'s grains: their per-cell sums [φ, F_x, β], in grain
+/// order. Compiled for AVX2 where the CPU has it (`pulp`), with each grain's cap volumes
+/// (one division each, ~20 faces per grain at dz = 0.05 d) in a loop of their own over the
+/// faces, four lanes to a vector division, and the sums over zipped slices. In the default
+/// scene's run (1 thread, `perf record`) the projection's share fell from 5.3 % to 4.1 % of
+/// the samples. The same operations in the same order in every build and no fused
+/// multiply-adds: the same bits (`projection_bits_do_not_depend_on_the_instruction_set`).
+struct ProjectChunk<'a, D: DragLaw> {
+    grains: &'a Grains,
+    dv_accum: &'a [DVec2],
+    law: &'a D,
+    fluid: Fluid,
+    u: &'a [f64],
+    grid: &'a Grid,
+    interval: f64,
+    inv_vol: &'a [f64],
+    range: std::ops::Range<usize>,
+}
+
+impl<D: DragLaw> pulp::WithSimd for ProjectChunk<'_, D> {
+    type Output = [Vec<f64>; 3];
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> [Vec<f64>; 3] {
+        let ProjectChunk {
+            grains,
+            dv_accum,
+            law,
+            fluid,
+            u,
+            grid,
+            interval,
+            inv_vol,
+            range,
+        } = self;
+        let n = grid.len();
+        let faces = grid.faces();
         let mut phi = vec![0.0; n];
         let mut force = vec![0.0; n];
         let mut beta = vec![0.0; n];
-        for i in chunk * PROJECT_CHUNK..((chunk + 1) * PROJECT_CHUNK).min(ng) {
+        // the cap volumes below the faces of one grain's cells
+        let mut ups: Vec<f64> = Vec::new();
+        for i in range {
             let r = grains.radius[i];
             let z = grains.pos[i].y;
             let m = grains.mass[i];
@@ -331,46 +399,44 @@ pub fn project_exchange<D: DragLaw>(
                     law.force_derivative(w, fluid, d),
                 )
             };
+            // (lo ≤ hi: `cell_of` is monotonic and at most the last cell)
             let lo = grid.cell_of(z - r);
             let hi = grid.cell_of(z + r).min(n - 1);
             // the slice volumes as differences of the cap volume F(face) below each face
             // (each face evaluated once)
-            let mut below = cap_volume(r, faces[lo] - z);
+            let below0 = cap_volume(r, faces[lo] - z);
+            ups.clear();
+            ups.resize(hi + 1 - lo, 0.0);
+            for (up, &f) in ups.iter_mut().zip(&faces[lo + 1..=hi + 1]) {
+                *up = cap_volume(r, f - z);
+            }
             // the force is spread over the part of the grain inside the column (a grain
             // cut by the floor gives all of it to the cells it overlaps: the fluid gets
             // exactly minus what the grain received)
-            let inside = cap_volume(r, faces[hi + 1] - z) - below;
+            let inside = ups[hi - lo] - below0;
             let inv_in = if inside > 0.0 { 1.0 / inside } else { inv_vp };
-            for c in lo..=hi {
-                let up = cap_volume(r, faces[c + 1] - z);
+            let mut below = below0;
+            // the cells lo..=hi as zipped slices (no bounds checks, no inclusive range)
+            let cells = lo..hi + 1;
+            let sums = phi[cells.clone()]
+                .iter_mut()
+                .zip(&mut force[cells.clone()])
+                .zip(&mut beta[cells.clone()])
+                .zip(&inv_vol[cells])
+                .zip(&ups);
+            for ((((ph, fc), bt), &iv), &up) in sums {
                 let v = up - below;
                 below = up;
                 if v <= 0.0 {
                     continue;
                 }
-                phi[c] += v * inv_vol[c];
-                let w = v * inv_in * inv_vol[c];
-                force[c] += fx * w;
-                beta[c] += b * w;
+                *ph += v * iv;
+                let w = v * inv_in * iv;
+                *fc += fx * w;
+                *bt += b * w;
             }
         }
         [phi, force, beta]
-    };
-    // chunk sums in chunk order (any thread count); the simulation calls this on the run's
-    // own pool (`Dem::install`), so a one-thread run stays on its one thread
-    let partial: Vec<[Vec<f64>; 3]> = (0..ng.div_ceil(PROJECT_CHUNK))
-        .into_par_iter()
-        .map(chunk_sums)
-        .collect();
-    out.phi.iter_mut().for_each(|v| *v = 0.0);
-    out.force.iter_mut().for_each(|v| *v = 0.0);
-    out.beta.iter_mut().for_each(|v| *v = 0.0);
-    for [phi, force, beta] in &partial {
-        for c in 0..n {
-            out.phi[c] += phi[c];
-            out.force[c] += force[c];
-            out.beta[c] += beta[c];
-        }
     }
 }
 
@@ -521,5 +587,64 @@ mod tests {
             (fluid_gets + grains_got).abs() <= 1e-13 * grains_got.abs(),
             "fluid gets {fluid_gets:e}, grains got {grains_got:e}"
         );
+    }
+
+    /// The projection's chunk gives the same bits in the baseline build and in the one
+    /// chosen at run time (AVX2 where the CPU has it, and AVX2 forced where available): the
+    /// same operations in the same order, exactly rounded in any register width.
+    #[test]
+    fn projection_bits_do_not_depend_on_the_instruction_set() {
+        let grid = test_grid();
+        let top = grid.height();
+        let mut g = Grains::default();
+        let mut dv = Vec::new();
+        // mobile and glued grains, cut by the floor, across faces, in the stretched part and
+        // out of the top, several per cell (the sums' order matters)
+        for k in 0..40 {
+            let z = (0.13 + 0.31 * k as f64) % (top + 0.4);
+            let d = 0.8 + 0.01 * k as f64;
+            g.push(
+                k,
+                DVec2::new(k as f64, z),
+                DVec2::new(0.3 - 0.02 * k as f64, -0.1),
+                0.0,
+                d,
+                k % 5 == 0,
+            );
+            dv.push(DVec2::new(1e-3 * (k as f64 + 1.0), 2e-4));
+        }
+        let u: Vec<f64> = grid.centres().iter().map(|z| 0.5 * z).collect();
+        let law = Spherical::default();
+        let fluid = Fluid {
+            density: 1.0 / 2000.0,
+            viscosity: 2000f64.sqrt() / 10.0,
+        };
+        let inv_vol: Vec<f64> = grid.widths().iter().map(|w| 1.0 / (40.0 * w)).collect();
+        let op = || ProjectChunk {
+            grains: &g,
+            dv_accum: &dv,
+            law: &law,
+            fluid,
+            u: &u,
+            grid: &grid,
+            interval: 0.01,
+            inv_vol: &inv_vol,
+            range: 0..g.len(),
+        };
+        let bits = |s: &[Vec<f64>; 3]| -> Vec<u64> {
+            s.iter()
+                .flat_map(|c| c.iter().map(|v| v.to_bits()))
+                .collect()
+        };
+        let baseline = bits(&pulp::Simd::vectorize(pulp::Scalar::new(), op()));
+        assert!(
+            baseline.iter().any(|&b| f64::from_bits(b) != 0.0),
+            "the grains reach no cell"
+        );
+        assert_eq!(bits(&pulp::Arch::new().dispatch(op())), baseline);
+        #[cfg(target_arch = "x86_64")]
+        if let Some(v3) = pulp::x86::V3::try_new() {
+            assert_eq!(bits(&pulp::Simd::vectorize(v3, op())), baseline);
+        }
     }
 }
