@@ -333,12 +333,15 @@ pub fn project_exchange<D: DragLaw>(
 }
 
 /// One chunk of [`project_exchange`]'s grains: their per-cell sums [φ, F_x, β], in grain
-/// order. Compiled for AVX2 where the CPU has it (`pulp`), with each grain's cap volumes
-/// (one division each, ~20 faces per grain at dz = 0.05 d) in a loop of their own over the
-/// faces, four lanes to a vector division, and the sums over zipped slices. In the default
-/// scene's run (1 thread, `perf record`) the projection's share fell from 5.3 % to 4.1 % of
-/// the samples. The same operations in the same order in every build and no fused
-/// multiply-adds: the same bits (`projection_bits_do_not_depend_on_the_instruction_set`).
+/// order. Compiled for AVX2 where the CPU has it (`pulp`), in two loops over the grains: the
+/// grains' forces and exchange coefficients first (independent chains of divisions, square
+/// roots and an exponential, overlapped across grains there), then each grain's cells, with
+/// its cap volumes (one division each, ~20 faces per grain at dz = 0.05 d) in a loop of
+/// their own, four lanes to a vector division, and the sums over zipped slices. Against the
+/// one loop of scalar code before, 0.83× the time (`cargo bench --bench exchange_kernels`,
+/// side by side: README, "Performance"). The same operations in the same order in every
+/// build and no fused multiply-adds: the same bits
+/// (`projection_bits_do_not_depend_on_the_instruction_set`).
 struct ProjectChunk<'a, D: DragLaw> {
     grains: &'a Grains,
     dv_accum: &'a [DVec2],
@@ -371,34 +374,45 @@ impl<D: DragLaw> pulp::WithSimd for ProjectChunk<'_, D> {
         let mut phi = vec![0.0; n];
         let mut force = vec![0.0; n];
         let mut beta = vec![0.0; n];
-        // the cap volumes below the faces of one grain's cells
+        // 1. per grain, its force and exchange coefficient, in a loop of its own: each is a
+        // chain of divisions, square roots and an exponential, and next to the grain's
+        // loop over its ~20 cells the core could not run the next grain's chain meanwhile
+        let exchange: Vec<[f64; 2]> = range
+            .clone()
+            .map(|i| {
+                let r = grains.radius[i];
+                let z = grains.pos[i].y;
+                let m = grains.mass[i];
+                let d = 2.0 * r;
+                let uf = grid.interpolate(u, z);
+                if grains.inv_mass[i] > 0.0 {
+                    let fx = m * dv_accum[i].x / interval;
+                    let v = grains.vel[i];
+                    let w = DVec2::new(uf - v.x, -v.y).length();
+                    let fprime = law.force_derivative(w, fluid, d);
+                    let b = if fprime > 0.0 {
+                        m * (-(-interval * fprime / m).exp_m1()) / interval
+                    } else {
+                        0.0
+                    };
+                    [fx, b]
+                } else {
+                    let w = uf.abs();
+                    [
+                        law.force_magnitude(w, fluid, d) * uf.signum(),
+                        law.force_derivative(w, fluid, d),
+                    ]
+                }
+            })
+            .collect();
+        // 2. per grain, its share of each cell it overlaps, summed in grain order
+        // (the cap volumes below the faces of one grain's cells)
         let mut ups: Vec<f64> = Vec::new();
-        for i in range {
+        for (i, &[fx, b]) in range.zip(&exchange) {
             let r = grains.radius[i];
             let z = grains.pos[i].y;
-            let m = grains.mass[i];
             let vp = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
             let inv_vp = 1.0 / vp;
-            let d = 2.0 * r;
-            let uf = grid.interpolate(u, z);
-            let (fx, b) = if grains.inv_mass[i] > 0.0 {
-                let fx = m * dv_accum[i].x / interval;
-                let v = grains.vel[i];
-                let w = DVec2::new(uf - v.x, -v.y).length();
-                let fprime = law.force_derivative(w, fluid, d);
-                let b = if fprime > 0.0 {
-                    m * (-(-interval * fprime / m).exp_m1()) / interval
-                } else {
-                    0.0
-                };
-                (fx, b)
-            } else {
-                let w = uf.abs();
-                (
-                    law.force_magnitude(w, fluid, d) * uf.signum(),
-                    law.force_derivative(w, fluid, d),
-                )
-            };
             // (lo ≤ hi: `cell_of` is monotonic and at most the last cell)
             let lo = grid.cell_of(z - r);
             let hi = grid.cell_of(z + r).min(n - 1);
