@@ -403,6 +403,24 @@ pub fn drag_steps_fast<L: DragLaw + ?Sized>(
     dt: f64,
     out: LaneOut<'_>,
 ) {
+    // a full block (all but a chunk's last) with a trip count known at compile time: loops
+    // without an epilogue whose exits the core predicts
+    if n >= BLOCK {
+        fast_lanes(law, lanes, BLOCK, dt, out)
+    } else {
+        fast_lanes(law, lanes, n, dt, out)
+    }
+}
+
+/// [`drag_steps_fast`]'s loops over the first `n` ≤ [`BLOCK`] lanes.
+#[inline(always)]
+fn fast_lanes<L: DragLaw + ?Sized>(
+    law: &L,
+    lanes: LaneRefs<'_>,
+    n: usize,
+    dt: f64,
+    out: LaneOut<'_>,
+) {
     let n = n.min(BLOCK);
     // Three loops over the lanes, each lane through the same operations as
     // `drag_step_in_profile`'s fast path. One loop holding a lane's whole step was bound by
@@ -410,8 +428,9 @@ pub fn drag_steps_fast<L: DragLaw + ?Sized>(
     // cycles for ~170 instructions per 4 lanes, fewer than two iterations in the core's
     // window); split at the square roots and at the division, each short loop has many
     // iterations in flight and runs at the units' throughput. The output columns carry the
-    // intermediate values between the loops (every lane is read before it is written): no
-    // scratch to zero per block.
+    // intermediate values between the loops (loops 1 and 2 write a lane's intermediates
+    // before loop 3 reads them, and loop 3 reads lane k before it overwrites it with the
+    // results): no scratch to zero per block.
     let y0_of = |k: usize| DVec2::new(lanes.u_mid[k] - lanes.vx[k], -lanes.vz[k]);
     let a_of = |k: usize| DVec2::new(lanes.ax[k], lanes.az[k]);
     let LaneOut {
