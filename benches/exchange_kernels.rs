@@ -1,7 +1,8 @@
 //! The grain → fluid projection (`saltus_coupling::forces::project_exchange`): every grain's
 //! volume, drag force and exchange coefficient spread over the fluid cells it overlaps, once
 //! per fluid update. On the default scene's grid (uniform cells of 0.05 d, ~20 per grain)
-//! and a bed of its size: 1 079 grains of 0.8–1.2 d, one in eight glued, a few in flight.
+//! and as many grains as its bed: 1 079 grains of 0.8–1.2 d scattered over 0.5–7.5 d, 72 of
+//! them 8–18 d up, one in eight glued (anywhere: the kernel does not care where).
 //! `cargo bench --bench exchange_kernels`.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
@@ -23,8 +24,8 @@ fn kernels(c: &mut Criterion) {
     .build()
     .expect("grid");
     let (n, length) = (1079usize, 120.0);
-    // a deterministic scatter (a linear congruential sequence): 8 layers of bed, 71 grains
-    // in flight up to 10 d above it
+    // a deterministic scatter (a linear congruential sequence): a bed 7 d deep and 72 grains
+    // up to 10 d above it
     let mut state = 12345u64;
     let mut next = || {
         state = state

@@ -341,7 +341,7 @@ pub fn project_exchange<D: DragLaw>(
 /// one loop of scalar code before, 0.83× the time (`cargo bench --bench exchange_kernels`,
 /// side by side: README, "Performance"). The same operations in the same order in every
 /// build and no fused multiply-adds: the same bits
-/// (`projection_bits_do_not_depend_on_the_instruction_set`).
+/// (`projection_is_bitwise_the_one_loop_reference_on_every_instruction_set`).
 struct ProjectChunk<'a, D: DragLaw> {
     grains: &'a Grains,
     dv_accum: &'a [DVec2],
@@ -603,11 +603,78 @@ mod tests {
         );
     }
 
-    /// The projection's chunk gives the same bits in the baseline build and in the one
-    /// chosen at run time (AVX2 where the CPU has it, and AVX2 forced where available): the
-    /// same operations in the same order, exactly rounded in any register width.
+    /// The projection's chunk as one scalar loop over the grains, each grain's cap volumes
+    /// computed inside its cell loop: the code before the kernel was split and compiled for
+    /// AVX2 (0a54966, edd0437), kept as the reference the kernel must match bit for bit.
+    #[allow(clippy::too_many_arguments)]
+    fn one_loop_reference<D: DragLaw>(
+        grains: &Grains,
+        dv_accum: &[DVec2],
+        law: &D,
+        fluid: Fluid,
+        u: &[f64],
+        grid: &Grid,
+        interval: f64,
+        inv_vol: &[f64],
+    ) -> [Vec<f64>; 3] {
+        let n = grid.len();
+        let faces = grid.faces();
+        let mut phi = vec![0.0; n];
+        let mut force = vec![0.0; n];
+        let mut beta = vec![0.0; n];
+        for i in 0..grains.len() {
+            let r = grains.radius[i];
+            let z = grains.pos[i].y;
+            let m = grains.mass[i];
+            let vp = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+            let inv_vp = 1.0 / vp;
+            let d = 2.0 * r;
+            let uf = grid.interpolate(u, z);
+            let (fx, b) = if grains.inv_mass[i] > 0.0 {
+                let fx = m * dv_accum[i].x / interval;
+                let v = grains.vel[i];
+                let w = DVec2::new(uf - v.x, -v.y).length();
+                let fprime = law.force_derivative(w, fluid, d);
+                let b = if fprime > 0.0 {
+                    m * (-(-interval * fprime / m).exp_m1()) / interval
+                } else {
+                    0.0
+                };
+                (fx, b)
+            } else {
+                let w = uf.abs();
+                (
+                    law.force_magnitude(w, fluid, d) * uf.signum(),
+                    law.force_derivative(w, fluid, d),
+                )
+            };
+            let lo = grid.cell_of(z - r);
+            let hi = grid.cell_of(z + r).min(n - 1);
+            let mut below = cap_volume(r, faces[lo] - z);
+            let inside = cap_volume(r, faces[hi + 1] - z) - below;
+            let inv_in = if inside > 0.0 { 1.0 / inside } else { inv_vp };
+            for c in lo..=hi {
+                let up = cap_volume(r, faces[c + 1] - z);
+                let v = up - below;
+                below = up;
+                if v <= 0.0 {
+                    continue;
+                }
+                phi[c] += v * inv_vol[c];
+                let w = v * inv_in * inv_vol[c];
+                force[c] += fx * w;
+                beta[c] += b * w;
+            }
+        }
+        [phi, force, beta]
+    }
+
+    /// The projection's chunk gives bitwise the one-loop reference's sums, in the baseline
+    /// build, in the one chosen at run time (AVX2 where the CPU has it) and with AVX2 forced
+    /// where available: the same operations in the same order, exactly rounded in any
+    /// register width.
     #[test]
-    fn projection_bits_do_not_depend_on_the_instruction_set() {
+    fn projection_is_bitwise_the_one_loop_reference_on_every_instruction_set() {
         let grid = test_grid();
         let top = grid.height();
         let mut g = Grains::default();
@@ -650,15 +717,30 @@ mod tests {
                 .flat_map(|c| c.iter().map(|v| v.to_bits()))
                 .collect()
         };
-        let baseline = bits(&pulp::Simd::vectorize(pulp::Scalar::new(), op()));
-        assert!(
-            baseline.iter().any(|&b| f64::from_bits(b) != 0.0),
-            "the grains reach no cell"
+        let reference = one_loop_reference(&g, &dv, &law, fluid, &u, &grid, 0.01, &inv_vol);
+        // every column reached (φ from any grain, F and β from mobile and glued ones)
+        for (name, col) in ["phi", "force", "beta"].iter().zip(&reference) {
+            assert!(col.iter().any(|&v| v != 0.0), "{name}: no cell reached");
+        }
+        let reference = bits(&reference);
+        assert_eq!(
+            bits(&pulp::Simd::vectorize(pulp::Scalar::new(), op())),
+            reference,
+            "baseline build"
         );
-        assert_eq!(bits(&pulp::Arch::new().dispatch(op())), baseline);
+        assert_eq!(
+            bits(&pulp::Arch::new().dispatch(op())),
+            reference,
+            "dispatched build"
+        );
         #[cfg(target_arch = "x86_64")]
-        if let Some(v3) = pulp::x86::V3::try_new() {
-            assert_eq!(bits(&pulp::Simd::vectorize(v3, op())), baseline);
+        match pulp::x86::V3::try_new() {
+            Some(v3) => assert_eq!(
+                bits(&pulp::Simd::vectorize(v3, op())),
+                reference,
+                "AVX2 build"
+            ),
+            None => eprintln!("no AVX2 on this CPU: the AVX2 build was not compared"),
         }
     }
 }
