@@ -672,25 +672,29 @@ mod tests {
     /// The projection's chunk gives bitwise the one-loop reference's sums, in the baseline
     /// build, in the one chosen at run time (AVX2 where the CPU has it) and with AVX2 forced
     /// where available: the same operations in the same order, exactly rounded in any
-    /// register width.
+    /// register width. (The reference calls the same helpers, `cap_volume`, the grid's and
+    /// the law's methods: what it checks is the kernel's loops and their order.)
     #[test]
     fn projection_is_bitwise_the_one_loop_reference_on_every_instruction_set() {
         let grid = test_grid();
         let top = grid.height();
         let mut g = Grains::default();
         let mut dv = Vec::new();
-        // mobile and glued grains, cut by the floor, across faces, in the stretched part and
-        // out of the top, several per cell (the sums' order matters)
-        for k in 0..40 {
-            let z = (0.13 + 0.31 * k as f64) % (top + 0.4);
+        // mobile and glued grains across faces and in the stretched part, several per cell
+        // (the sums' order matters), then a mobile grain cut by the floor, one partly and
+        // one wholly above the top (none of it inside: the grain's whole volume divides)
+        let heights = (0..40)
+            .map(|k| 0.13 + 0.31 * k as f64)
+            .chain([0.2, top - 0.1, top + 2.0]);
+        for (k, z) in heights.enumerate() {
             let d = 0.8 + 0.01 * k as f64;
             g.push(
-                k,
+                k as u32,
                 DVec2::new(k as f64, z),
                 DVec2::new(0.3 - 0.02 * k as f64, -0.1),
                 0.0,
                 d,
-                k % 5 == 0,
+                k < 40 && k % 5 == 0,
             );
             dv.push(DVec2::new(1e-3 * (k as f64 + 1.0), 2e-4));
         }
@@ -718,7 +722,7 @@ mod tests {
                 .collect()
         };
         let reference = one_loop_reference(&g, &dv, &law, fluid, &u, &grid, 0.01, &inv_vol);
-        // every column reached (φ from any grain, F and β from mobile and glued ones)
+        // every column reached
         for (name, col) in ["phi", "force", "beta"].iter().zip(&reference) {
             assert!(col.iter().any(|&v| v != 0.0), "{name}: no cell reached");
         }
