@@ -332,6 +332,46 @@ pub fn project_exchange<D: DragLaw>(
     }
 }
 
+/// Grain `i`'s drag force on the fluid's cells and its exchange coefficient β, [F_x, β], as
+/// [`project_exchange`] describes them (mobile grains: from the accumulated drag impulse;
+/// glued grains: from the current fluid).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn grain_exchange<D: DragLaw>(
+    grains: &Grains,
+    dv_accum: &[DVec2],
+    law: &D,
+    fluid: Fluid,
+    u: &[f64],
+    grid: &Grid,
+    interval: f64,
+    i: usize,
+) -> [f64; 2] {
+    let r = grains.radius[i];
+    let z = grains.pos[i].y;
+    let m = grains.mass[i];
+    let d = 2.0 * r;
+    let uf = grid.interpolate(u, z);
+    if grains.inv_mass[i] > 0.0 {
+        let fx = m * dv_accum[i].x / interval;
+        let v = grains.vel[i];
+        let w = DVec2::new(uf - v.x, -v.y).length();
+        let fprime = law.force_derivative(w, fluid, d);
+        let b = if fprime > 0.0 {
+            m * (-(-interval * fprime / m).exp_m1()) / interval
+        } else {
+            0.0
+        };
+        [fx, b]
+    } else {
+        let w = uf.abs();
+        [
+            law.force_magnitude(w, fluid, d) * uf.signum(),
+            law.force_derivative(w, fluid, d),
+        ]
+    }
+}
+
 /// One chunk of [`project_exchange`]'s grains: their per-cell sums [φ, F_x, β], in grain
 /// order. Compiled for AVX2 where the CPU has it (`pulp`), in two loops over the grains: the
 /// grains' forces and exchange coefficients first (independent chains of divisions, square
@@ -379,31 +419,7 @@ impl<D: DragLaw> pulp::WithSimd for ProjectChunk<'_, D> {
         // loop over its ~20 cells the core could not run the next grain's chain meanwhile
         let exchange: Vec<[f64; 2]> = range
             .clone()
-            .map(|i| {
-                let r = grains.radius[i];
-                let z = grains.pos[i].y;
-                let m = grains.mass[i];
-                let d = 2.0 * r;
-                let uf = grid.interpolate(u, z);
-                if grains.inv_mass[i] > 0.0 {
-                    let fx = m * dv_accum[i].x / interval;
-                    let v = grains.vel[i];
-                    let w = DVec2::new(uf - v.x, -v.y).length();
-                    let fprime = law.force_derivative(w, fluid, d);
-                    let b = if fprime > 0.0 {
-                        m * (-(-interval * fprime / m).exp_m1()) / interval
-                    } else {
-                        0.0
-                    };
-                    [fx, b]
-                } else {
-                    let w = uf.abs();
-                    [
-                        law.force_magnitude(w, fluid, d) * uf.signum(),
-                        law.force_derivative(w, fluid, d),
-                    ]
-                }
-            })
+            .map(|i| grain_exchange(grains, dv_accum, law, fluid, u, grid, interval, i))
             .collect();
         // 2. per grain, its share of each cell it overlaps, summed in grain order
         // (the cap volumes below the faces of one grain's cells)
@@ -604,8 +620,10 @@ mod tests {
     }
 
     /// The projection's chunk as one scalar loop over the grains, each grain's cap volumes
-    /// computed inside its cell loop: the code before the kernel was split and compiled for
-    /// AVX2 (0a54966, edd0437), kept as the reference the kernel must match bit for bit.
+    /// computed inside its cell loop: the loops before the kernel was split and compiled for
+    /// AVX2 (0a54966, edd0437), kept as the reference the kernel must match bit for bit (the
+    /// per-grain force and coefficient, unchanged by that split, come from the same
+    /// `grain_exchange`).
     #[allow(clippy::too_many_arguments)]
     fn one_loop_reference<D: DragLaw>(
         grains: &Grains,
@@ -625,29 +643,9 @@ mod tests {
         for i in 0..grains.len() {
             let r = grains.radius[i];
             let z = grains.pos[i].y;
-            let m = grains.mass[i];
             let vp = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
             let inv_vp = 1.0 / vp;
-            let d = 2.0 * r;
-            let uf = grid.interpolate(u, z);
-            let (fx, b) = if grains.inv_mass[i] > 0.0 {
-                let fx = m * dv_accum[i].x / interval;
-                let v = grains.vel[i];
-                let w = DVec2::new(uf - v.x, -v.y).length();
-                let fprime = law.force_derivative(w, fluid, d);
-                let b = if fprime > 0.0 {
-                    m * (-(-interval * fprime / m).exp_m1()) / interval
-                } else {
-                    0.0
-                };
-                (fx, b)
-            } else {
-                let w = uf.abs();
-                (
-                    law.force_magnitude(w, fluid, d) * uf.signum(),
-                    law.force_derivative(w, fluid, d),
-                )
-            };
+            let [fx, b] = grain_exchange(grains, dv_accum, law, fluid, u, grid, interval, i);
             let lo = grid.cell_of(z - r);
             let hi = grid.cell_of(z + r).min(n - 1);
             let mut below = cap_volume(r, faces[lo] - z);
