@@ -20,6 +20,47 @@ pub(crate) struct PassFlags {
     pub baseline: bool,
 }
 
+/// What a chunk's grain pass knows of its bottom-wall contacts for the next force pass.
+///
+/// The wall loop ([`wall_into_acc`] over the chunk) does nothing for a grain that does not
+/// touch the wall and whose wall history is the default. A chunk may skip the whole loop when
+/// that holds for all its grains: no mobile grain touches at the positions the next force
+/// pass reads (tested, where a pass moves the grains, with the wall loop's own expression,
+/// [`touches_wall`], on the positions it stores), and no wall history can be other than the
+/// default (none was written since they were last all reset). The same bits as running the
+/// loop; chunks away from the wall no longer pay for it (three columns read for every grain
+/// to find the rare wall contact: 6 % of the DEM-only step of the default scene).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct WallState {
+    /// Some wall history of the chunk may differ from the default.
+    hist: bool,
+    /// The wall loop of the next force pass is a no-op: skip it.
+    skip: bool,
+}
+
+impl WallState {
+    /// Nothing known (a new chunk, after a list build, a permutation or an imported state).
+    pub const UNKNOWN: WallState = WallState {
+        hist: true,
+        skip: false,
+    };
+}
+
+/// Whether a grain at height `z` with radius `r` and inverse mass `im` touches the bottom
+/// wall (`bottom_wall` on): the one test of [`wall_into_acc`] and of the drift's look-ahead.
+///
+/// One predictable branch on "mobile and below r" (glued grains are interleaved, so a test of
+/// either alone mispredicts; LLVM split the non-short-circuit `(z < r) & (m⁻¹ > 0)` into two
+/// branches in the AVX2 build): (r − z)·m⁻¹ > 0 is (z < r) ∧ (m⁻¹ > 0) whenever m⁻¹ ≥ 0 (the
+/// grains' columns hold 1/m or 0) and the product does not underflow to 0, i.e. for m⁻¹ = 0
+/// or (r − z)·m⁻¹ above ~5·10⁻³²⁴: with r − z ≥ 2⁻⁵⁴ r (the subtraction of two nearby doubles
+/// is exact) and r·m⁻¹ = 3/(π d²) (density 1), that fails only for grains larger than ~10¹⁵³
+/// d; NaN and ±∞ give the old answers.
+#[inline(always)]
+fn touches_wall(bottom_wall: bool, r: f64, z: f64, im: f64) -> bool {
+    bottom_wall & ((r - z) * im > 0.0)
+}
+
 /// One chunk of grains (all slices start at grain `base`).
 pub(crate) struct GrainChunk<'a, M: ContactModel> {
     pub base: usize,
@@ -32,6 +73,7 @@ pub(crate) struct GrainChunk<'a, M: ContactModel> {
     pub force: &'a mut [DVec2],
     pub torque: &'a mut [f64],
     pub whist: &'a mut [M::History],
+    pub wall: &'a mut WallState,
     pub dva: &'a mut [DVec2],
     pub acc: &'a mut [Acc],
     pub x_ref: &'a [DVec2],
@@ -153,12 +195,14 @@ fn grain_chunk_body<
     }
     let mut t = Tally::default();
     let n = c.pos.len();
-    if FORCES {
+    res.wall_skips = (FORCES & c.wall.skip) as u64;
+    if FORCES && !c.wall.skip {
         // the bottom wall's contacts first, in a loop of their own over the chunk (rare, so
         // its one branch is predicted), added to the accumulators before any force sum reads
         // them: the loops of force sums and kicks below then run without a branch. A grain's
         // wall contact reads only its own position, velocity, spin and wall history, which
-        // no force sum writes (its drift does, after), so it sees what it saw before.
+        // no force sum writes (its drift does, after), so it sees what it saw before. Skipped
+        // where it would do nothing ([`WallState`]).
         for o in 0..n {
             wall_into_acc::<M, KICK_END>(model, fl, &mut c, o, &mut t);
         }
@@ -218,7 +262,24 @@ fn grain_chunk_body<
         floor,
         top_hits,
         moved_out,
+        wall_touch,
+        wall_next,
     } = t;
+    // what the next force pass's wall loop will find (WallState)
+    if FORCES && KICK_END {
+        // the loop wrote the touching grains' histories and reset all others (or, skipped,
+        // left them all at the default)
+        c.wall.hist = wall_touch;
+    }
+    let touch_next = if START_NEXT {
+        // the positions this pass stored
+        wall_next
+    } else {
+        // the grains did not move: what the loop found (nothing, where it was skipped), or,
+        // without a force pass (never: every pass computes forces or starts a step), unknown
+        !FORCES | wall_touch
+    };
+    c.wall.skip = !c.wall.hist & !touch_next;
     res.finite = !bad;
     res.max_overlap = maxd;
     res.floor_contacts = floor;
@@ -235,6 +296,10 @@ struct Tally {
     floor: u64,
     top_hits: u64,
     moved_out: bool,
+    /// Some grain touched the bottom wall in this pass's wall loop.
+    wall_touch: bool,
+    /// Some grain touches the bottom wall at the positions this pass stored.
+    wall_next: bool,
 }
 
 /// A grain after its force sum and kicks, before its drift.
@@ -332,15 +397,8 @@ fn wall_into_acc<M: ContactModel, const KICK_END: bool>(
     let r = c.radius[o];
     let p = c.pos[o];
     let im = c.inv_mass[o];
-    // one predictable branch on "mobile and below r" (glued grains are interleaved, so a
-    // test of either alone mispredicts; LLVM split the non-short-circuit
-    // `(z < r) & (m⁻¹ > 0)` into two branches in the AVX2 build): (r − z)·m⁻¹ > 0 is
-    // (z < r) ∧ (m⁻¹ > 0) whenever m⁻¹ ≥ 0 (the grains' columns hold 1/m or 0) and the
-    // product does not underflow to 0, i.e. for m⁻¹ = 0 or (r − z)·m⁻¹ above ~5·10⁻³²⁴:
-    // with r − z ≥ 2⁻⁵⁴ r (the subtraction of two nearby doubles is exact) and
-    // r·m⁻¹ = 3/(π d²) (density 1), that fails only for grains larger than ~10¹⁵³ d; NaN
-    // and ±∞ give the old answers
-    if fl.bottom_wall & ((r - p.y) * im > 0.0) {
+    if touches_wall(fl.bottom_wall, r, p.y, im) {
+        t.wall_touch = true;
         let overlap = r - p.y;
         // n = (0, −1) towards the wall, t = (−1, 0); the wall is at rest; the contact point
         // is on the wall, at lever arm z from the centre
@@ -413,6 +471,8 @@ fn drift<M: ContactModel, E: ExternalForce, const START_NEXT: bool>(
         }
         // the list stays valid while every grain stays within its allowance
         t.moved_out |= (x - c.x_ref[o]).length_squared() > c.allow2[o];
+        // the next force pass's wall test, on the position stored below
+        t.wall_next |= touches_wall(fl.bottom_wall, r, x.y, im);
     }
     // NaN and ±∞ propagate through this per-grain sum; the flags are OR-ed as integers
     // so no floating-point dependency chain runs across grains

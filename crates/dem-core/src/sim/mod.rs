@@ -31,7 +31,7 @@ pub use params::DemParams;
 pub use state::{DemState, Diagnostics, Fnv};
 pub use stats::ContactStats;
 
-use grain_pass::{GrainChunk, PassFlags, grain_chunk};
+use grain_pass::{GrainChunk, PassFlags, WallState, grain_chunk};
 use pairs::{Acc, ChunkScratch, PairChunk, State, pair_chunk};
 
 /// Grains per parallel task (and per accumulation chunk: the summation order depends on it,
@@ -58,6 +58,13 @@ pub struct Dem<M: ContactModel> {
     scratch: Vec<ChunkScratch>,
     wall_pair: Vec<M::Pair>,
     wall_hist: Vec<M::History>,
+    /// Per grain chunk: whether its bottom-wall loop can be skipped at the next force pass
+    /// ([`WallState`]); emptied (nothing known) whenever the grains or the list change.
+    wall: Vec<WallState>,
+    /// Never skip a wall loop ([`Dem::set_wall_loops_always`]).
+    wall_always: bool,
+    /// Wall loops skipped so far ([`Dem::wall_loops_skipped`]).
+    wall_skips: u64,
     /// Positions at the last list build.
     x_ref: Vec<DVec2>,
     dt: f64,
@@ -94,6 +101,8 @@ pub(crate) struct PassResult {
     pub contacts: usize,
     /// Mobile grains touching the bottom wall.
     pub floor_contacts: u64,
+    /// Chunks whose wall loop was skipped.
+    pub wall_skips: u64,
     /// Reflections at the top.
     pub top_hits: u64,
     /// Some grain moved beyond its allowance since the last list build.
@@ -107,6 +116,7 @@ impl PassResult {
             max_overlap: a.max_overlap.max(b.max_overlap),
             contacts: a.contacts + b.contacts,
             floor_contacts: a.floor_contacts + b.floor_contacts,
+            wall_skips: a.wall_skips + b.wall_skips,
             top_hits: a.top_hits + b.top_hits,
             rebuild: a.rebuild || b.rebuild,
         }
@@ -116,6 +126,7 @@ impl PassResult {
         max_overlap: 0.0,
         contacts: 0,
         floor_contacts: 0,
+        wall_skips: 0,
         top_hits: 0,
         rebuild: false,
     };
@@ -197,6 +208,9 @@ impl<M: ContactModel> Dem<M> {
             scratch: Vec::new(),
             wall_pair,
             wall_hist: vec![M::History::default(); n],
+            wall: Vec::new(),
+            wall_always: false,
+            wall_skips: 0,
             x_ref,
             dt,
             contact_time,
@@ -249,6 +263,17 @@ impl<M: ContactModel> Dem<M> {
     pub fn grains_mut(&mut self) -> &mut Grains {
         self.forces_valid = false;
         &mut self.grains
+    }
+    /// For tests: run every chunk's bottom-wall loop at every force pass instead of skipping
+    /// those that would do nothing (the same bits either way; `tests/wall_skip.rs`).
+    #[doc(hidden)]
+    pub fn set_wall_loops_always(&mut self, always: bool) {
+        self.wall_always = always;
+    }
+    /// For tests: how many chunks' bottom-wall loops were skipped so far.
+    #[doc(hidden)]
+    pub fn wall_loops_skipped(&self) -> u64 {
+        self.wall_skips
     }
     /// Sets every grain's external-force constants ([`Grains::ext`]) from its radius, without
     /// invalidating forces or lists (the constants are derived data: set them after building
@@ -418,6 +443,11 @@ impl<M: ContactModel> Dem<M> {
         let scratch = &self.scratch;
         let x_ref = &self.x_ref;
         let allow2 = &self.list.allow2;
+        // chunks without a state yet know nothing: their wall loops run
+        if self.wall_always {
+            self.wall.clear();
+        }
+        self.wall.resize(nchunks, WallState::UNKNOWN);
         let g = &mut self.grains;
         let (radius, inv_mass, inv_inertia, ext_c) =
             (&g.radius, &g.inv_mass, &g.inv_inertia, &g.ext);
@@ -431,12 +461,13 @@ impl<M: ContactModel> Dem<M> {
             self.wall_hist.par_chunks_mut(GRAIN_CHUNK),
             g.external_dv_accum.par_chunks_mut(GRAIN_CHUNK),
             self.acc.par_chunks_mut(GRAIN_CHUNK),
+            self.wall.par_iter_mut(),
         )
             .into_par_iter()
             .with_min_len(min_len)
             .enumerate()
             .map(
-                |(c, (pos, vel, vel_end, spin, force, torque, whist, dva, acc))| {
+                |(c, (pos, vel, vel_end, spin, force, torque, whist, dva, acc, wall))| {
                     let base = c * GRAIN_CHUNK;
                     let end = base + pos.len();
                     let chunk = GrainChunk {
@@ -449,6 +480,7 @@ impl<M: ContactModel> Dem<M> {
                         force,
                         torque,
                         whist,
+                        wall,
                         dva,
                         acc,
                         x_ref: &x_ref[base..end],
@@ -473,6 +505,7 @@ impl<M: ContactModel> Dem<M> {
         if KICK_END {
             self.stats.floor_contacts += r.floor_contacts;
         }
+        self.wall_skips += r.wall_skips;
         if START_NEXT {
             self.stats.top_hits += r.top_hits;
         }

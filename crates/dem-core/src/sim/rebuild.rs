@@ -56,10 +56,13 @@ impl<M: ContactModel> Dem<M> {
     }
 
     /// The pair indices changed: the kernels recover the last touching set from the episode
-    /// peaks at their next committed pass.
+    /// peaks at their next committed pass. The per-chunk bottom-wall states are dropped too
+    /// (grains may have been permuted or replaced): every chunk's wall loop runs at the next
+    /// force pass.
     pub(super) fn forget_touching(&mut self) {
         for s in &mut self.scratch {
             s.forget_touching();
         }
+        self.wall.clear();
     }
 }
