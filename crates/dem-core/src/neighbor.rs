@@ -40,6 +40,10 @@ pub struct NeighborList<M: ContactModel> {
     /// bits 0–29 the index, bits 30–31 the shift code (0: none, 1: +L, 2: −L). The kernels
     /// stream 4 bytes per pair instead of 9.
     pub jp: Vec<u32>,
+    /// Per pair: the square of the sum of the two radii, (r_i + r_j)² (derived in
+    /// [`finalize`]): the sweep's touch test reads it in pair order instead of the two radii
+    /// at random.
+    pub rsum2: Vec<f64>,
     /// CSR over the first grain: pairs of grain i as first are `first[i]..first[i+1]`.
     pub first: Vec<u32>,
     /// Per grain (in the order of the build): the square of how far it may move from its
@@ -60,6 +64,7 @@ impl<M: ContactModel> Default for NeighborList<M> {
             peak: Vec::new(),
             approach: Vec::new(),
             jp: Vec::new(),
+            rsum2: Vec::new(),
             first: vec![0],
             allow2: Vec::new(),
             builds: 0,
@@ -298,6 +303,7 @@ pub fn build<M: ContactModel>(
         peak: Vec::with_capacity(total),
         approach: Vec::with_capacity(total),
         jp: Vec::new(),
+        rsum2: Vec::new(),
         first: vec![0; n + 1],
         allow2: Vec::new(),
         builds: old.map_or(0, |o| o.builds) + 1,
@@ -430,6 +436,15 @@ pub fn finalize<M: ContactModel>(list: &mut NeighborList<M>, model: &M, grains: 
         .par_iter()
         .zip(list.pj.par_iter())
         .map(|(&i, &j)| model.pair(&grains.body(i as usize), &grains.body(j as usize)))
+        .collect();
+    list.rsum2 = list
+        .pi
+        .iter()
+        .zip(&list.pj)
+        .map(|(&i, &j)| {
+            let rsum = grains.radius[i as usize] + grains.radius[j as usize];
+            rsum * rsum
+        })
         .collect();
     list.first = vec![0; n + 1];
     for &i in &list.pi {

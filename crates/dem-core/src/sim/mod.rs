@@ -383,7 +383,7 @@ impl<M: ContactModel> Dem<M> {
                 radius: &g.radius,
                 inv_mass: &g.inv_mass,
             };
-            let (pi, jp, pair) = (&list.pi, &list.jp, &list.pair);
+            let (pi, jp, pair, rsum2) = (&list.pi, &list.jp, &list.pair, &list.rsum2);
             let length = self.params.length;
             let baseline = self.baseline_kernels;
             self.scratch.resize_with(nchunks, ChunkScratch::default);
@@ -405,6 +405,7 @@ impl<M: ContactModel> Dem<M> {
                         pi: &pi[lo..hi],
                         jp: &jp[lo..hi],
                         pair: &pair[lo..hi],
+                        rsum2: &rsum2[lo..hi],
                         hist,
                         peak,
                         approach,

@@ -84,6 +84,8 @@ pub(crate) struct PairChunk<'a, M: ContactModel> {
     /// Packed second grains (index and shift code).
     pub jp: &'a [u32],
     pub pair: &'a [M::Pair],
+    /// (r_i + r_j)² of each pair.
+    pub rsum2: &'a [f64],
     pub hist: &'a mut [M::History],
     /// Peak overlap of the pair's current contact episode (0: not in contact).
     pub peak: &'a mut [f32],
@@ -110,14 +112,13 @@ fn sweep(g: Geometry<'_>, touching: &mut [Touch]) -> usize {
     let Geometry {
         pi,
         jp,
+        rsum2,
         pos,
-        radius,
         shifts,
     } = g;
-    let np = pi.len().min(jp.len());
+    let np = pi.len().min(jp.len()).min(rsum2.len());
     // the writes at m <= k < np then need no bounds check
     let touching = &mut touching[..np];
-    let radius = &radius[..pos.len()];
     let mut m = 0usize;
     for k in 0..np {
         let (i, p) = (pi[k] as usize, jp[k]);
@@ -126,26 +127,26 @@ fn sweep(g: Geometry<'_>, touching: &mut [Touch]) -> usize {
         let pjv = pos[j];
         let dx = pjv.x - pi.x + shifts[packed_shift(p) & 3];
         let dz = pjv.y - pi.y;
-        let rsum = radius[i] + radius[j];
         touching[m.min(k)] = Touch {
             k: k as u32,
             i: i as u32,
             j: j as u32,
             d: DVec2::new(dx, dz),
         };
-        m += (dx * dx + dz * dz < rsum * rsum) as usize;
+        // (r_i + r_j)², squared at the list's build: the same value as squaring the sum here
+        m += (dx * dx + dz * dz < rsum2[k]) as usize;
     }
     m
 }
 
-/// What the sweep reads: a chunk's pairs (first grains, packed second grains) and the
-/// grains' positions and radii.
+/// What the sweep reads: a chunk's pairs (first grains, packed second grains, squared radius
+/// sums) and the grains' positions.
 #[derive(Clone, Copy)]
 struct Geometry<'a> {
     pi: &'a [u32],
     jp: &'a [u32],
+    rsum2: &'a [f64],
     pos: &'a [DVec2],
-    radius: &'a [f64],
     shifts: [f64; 4],
 }
 
@@ -233,8 +234,8 @@ fn pair_chunk_body<M: ContactModel, const COMMIT: bool>(
     let geometry = Geometry {
         pi: pi_all,
         jp,
+        rsum2: &c.rsum2[..np],
         pos,
-        radius,
         shifts,
     };
     let m = sweep(geometry, &mut scr.touching);
