@@ -418,8 +418,9 @@ fn allowances<M: ContactModel>(
 /// Cell rings searched for the nearest grain of a grain without pairs.
 pub const ALLOWANCE_RINGS: usize = 6;
 
-/// Computes the derived parts of a list from its pairs: pair constants of the model and the
-/// CSR offsets over first grains. Deterministic, so a list restored from a checkpoint
+/// Computes the derived parts of a list from its pairs: the packed second grains (`jp`), the
+/// pair constants of the model, the squared radius sums (`rsum2`) and the CSR offsets over
+/// first grains. Deterministic, so a list restored from a checkpoint
 /// (pairs, shifts, histories) is identical to the one saved.
 pub fn finalize<M: ContactModel>(list: &mut NeighborList<M>, model: &M, grains: &Grains) {
     let n = grains.len();

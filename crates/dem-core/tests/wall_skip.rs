@@ -7,10 +7,14 @@
 //! running its loop; the tangential spring keeps wall histories that must be reset when a
 //! grain leaves. Runs are cut into segments of different lengths (each `run` starts and ends
 //! with the passes that do not both compute forces and start a step), and the state is moved
-//! by hand (`grains_mut`) and exported and imported in the middle.
+//! by hand (`grains_mut`) and exported and imported in the middle, under gravity alone and
+//! with a velocity-dependent force (the drag path's blocks).
 
 use proptest::prelude::*;
-use saltus_dem_core::{DVec2, Dem, DemParams, Grains, Gravity, LinearSpringDashpot, Tangential};
+use saltus_dem_core::{
+    DVec2, Dem, DemParams, ExternalForce, Grains, Gravity, LinearDamping, LinearSpringDashpot,
+    Tangential,
+};
 
 fn model() -> saltus_dem_core::contact::Linear {
     LinearSpringDashpot {
@@ -76,14 +80,15 @@ fn cloud(
 /// wall after the second segment and exporting and re-importing the state after the third;
 /// returns the state hash and floor-contact count after each segment, then a hash of the
 /// forces of two force-only evaluations.
-fn history(
+fn history<E: ExternalForce>(
     dem: &mut Dem<saltus_dem_core::contact::Linear>,
+    ext: &E,
     segments: &[u64],
     nudge: usize,
 ) -> Vec<(u64, u64)> {
     let mut out = Vec::new();
     for (k, &steps) in segments.iter().enumerate() {
-        dem.run(steps, &Gravity::default()).unwrap();
+        dem.run(steps, ext).unwrap();
         out.push((dem.state_hash(), dem.contact_stats().floor_contacts));
         if k == 1 {
             // a grain put just below its radius, at a free spot on the wall: a wall contact
@@ -106,11 +111,10 @@ fn history(
             dem.import_state(st).unwrap();
         }
     }
-    // force evaluations without motion (the passes that neither start nor end a step),
-    // repeated: each relies on what the one before found at the same positions
-    dem.evaluate_forces(&Gravity::default());
+    // force evaluations without motion (the passes that neither start nor end a step) right
+    // after the last step's end, whose wall state they inherit, and then after each other
     for _ in 0..2 {
-        dem.bench_force_kernel(&Gravity::default());
+        dem.bench_force_kernel(ext);
         let g = dem.grains();
         let bits = g.force.iter().zip(&g.torque).fold(0u64, |h, (f, t)| {
             (h ^ f.x.to_bits() ^ f.y.to_bits().rotate_left(21) ^ t.to_bits().rotate_left(42))
@@ -121,29 +125,59 @@ fn history(
     out
 }
 
+/// The cloud run with the wall loops skipped where idle and with them forced on, under `ext`.
+fn compare<E: ExternalForce>(
+    ext: &E,
+    seed: u64,
+    threads: usize,
+    first: u64,
+    nudge: usize,
+) -> Result<(), TestCaseError> {
+    // 1 200 grains: three chunks of the grain pass
+    let (n, length) = (1200, 120.0);
+    let segments = [first, 1, 700, 2, 900];
+    let mut skipping = cloud(seed, n, length, threads);
+    let mut always = cloud(seed, n, length, threads);
+    always.set_wall_loops_always(true);
+    let a = history(&mut skipping, ext, &segments, nudge);
+    let b = history(&mut always, ext, &segments, nudge);
+    prop_assert_eq!(
+        &a,
+        &b,
+        "hash and floor contacts after each segment, then the force-only passes' forces"
+    );
+    // the run exercised both sides: wall contacts, and loops skipped between them
+    let floor = a[segments.len() - 1].1;
+    prop_assert!(floor > 0, "no wall contact in the run");
+    prop_assert!(
+        skipping.wall_loops_skipped() > 0,
+        "no wall loop was skipped"
+    );
+    prop_assert_eq!(always.wall_loops_skipped(), 0);
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(16))]
+    /// Under gravity alone (velocity Verlet) and with a velocity-dependent force (the drag
+    /// path's blocks: `LinearDamping`, solved exactly over each step like the fluid drag).
     #[test]
     fn skipping_idle_wall_loops_keeps_the_bits(
         seed in 0u64..1_000_000,
         threads in 1usize..=2,
         first in 1u64..400,
         nudge in 0usize..2000,
+        damped in any::<bool>(),
     ) {
-        // 1 200 grains: three chunks of the grain pass
-        let (n, length) = (1200, 120.0);
-        let segments = [first, 1, 700, 2, 900];
-        let mut skipping = cloud(seed, n, length, threads);
-        let mut always = cloud(seed, n, length, threads);
-        always.set_wall_loops_always(true);
-        let a = history(&mut skipping, &segments, nudge);
-        let b = history(&mut always, &segments, nudge);
-        prop_assert_eq!(&a, &b, "hash and floor contacts after each segment");
-        // the run exercised both sides: wall contacts, and loops skipped between them
-        let floor = a.last().unwrap().1;
-        prop_assert!(floor > 0, "no wall contact in the run");
-        prop_assert!(skipping.wall_loops_skipped() > 0, "no wall loop was skipped");
-        prop_assert_eq!(always.wall_loops_skipped(), 0);
+        if damped {
+            let ext = LinearDamping {
+                g: DVec2::new(0.0, -1.0),
+                rate: 2.0,
+            };
+            compare(&ext, seed, threads, first, nudge)?;
+        } else {
+            compare(&Gravity::default(), seed, threads, first, nudge)?;
+        }
     }
 }
 

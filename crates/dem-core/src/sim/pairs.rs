@@ -116,6 +116,8 @@ fn sweep(g: Geometry<'_>, touching: &mut [Touch]) -> usize {
         pos,
         shifts,
     } = g;
+    // (one length for all per-pair slices; the min only spares the loop its bounds checks)
+    debug_assert!(jp.len() == pi.len() && rsum2.len() == pi.len());
     let np = pi.len().min(jp.len()).min(rsum2.len());
     // the writes at m <= k < np then need no bounds check
     let touching = &mut touching[..np];
