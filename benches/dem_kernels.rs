@@ -116,9 +116,10 @@ fn kernels(c: &mut Criterion) {
         run.bench_with_input(BenchmarkId::new("100_steps", n), &n, |b, _| {
             b.iter(|| dem.run(100, &g).expect("run"))
         });
-        // full steps with drag (the coupled runs' grain pass: wall loop where a grain may
-        // touch the wall, force sums and kicks, drag block, drifts), in the build chosen at run time and in the baseline
-        // build (`Dem::set_baseline_kernels`), each on its own bed
+        // full steps with drag (the coupled runs' grain pass: wall loop where a grain
+        // may touch the wall, force sums and kicks, drag block, drifts), in the build
+        // chosen at run time and in the baseline build (`Dem::set_baseline_kernels`), each
+        // on its own bed
         // (fresh beds after 50 steps each: `windy` has been through the passes above)
         let windy_bed = |baseline: bool| {
             let mut d = bed(n);

@@ -227,6 +227,13 @@ fn a_bed_on_glued_grains_skips_its_wall_loops() {
         skipped >= 2 * (steps - builds - 1),
         "{skipped} wall loops skipped in {steps} steps with {builds} list builds"
     );
+    // force-only evaluations right after a step's end skip too (the kernel benchmark's way)
+    dem.bench_force_kernel(&Gravity::default());
+    assert_eq!(
+        dem.wall_loops_skipped(),
+        skipped + 2,
+        "both chunks skip a force-only pass"
+    );
 }
 
 /// A grain that lands on the wall in a pass that moves it without computing forces, then
