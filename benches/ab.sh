@@ -11,6 +11,8 @@
 #       prints each round's median estimates and B/A
 #   benches/ab.sh coupled SALTUS_A SALTUS_B ROUNDS [bench coupled options but --threads]
 #       `saltus bench coupled --threads 1 --repeat 3` of two saltus binaries
+# Since a974b8b the release profile (which `cargo bench` inherits) uses fat LTO: to compare
+# code across that commit, build both sides with the same CARGO_PROFILE_RELEASE_* settings.
 set -euo pipefail
 usage() {
   sed -n '8,13p' "$0" >&2
