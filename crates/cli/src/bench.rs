@@ -449,13 +449,46 @@ fn coupled(a: &CoupledBenchArgs) -> Result<()> {
         1000.0 * t.builds_per_step.1
     );
     crate::outln!("ratio coupled/dem_only = {:.3} (target <= 1.25)", mc / md);
+    // the flow's cost in absolute terms, and what these costs mean for a production run
+    // (README, "What the missed targets would take")
+    crate::outln!(
+        "flow_cost ns_per_grain_step={:.2} (coupled minus DEM only; a ratio of 1.25 allows {:.2})",
+        ns(mc) - ns(md),
+        0.25 * ns(md)
+    );
+    crate::outln!(
+        "wall per 1000 sqrt(d/g~) of this scene at these costs: coupled {:.1} min, DEM only {:.1} min ({} grains, dt = {:.3e} sqrt(d/g~), these threads, this machine)",
+        wall_minutes(ns(mc), t.grains, t.dt, 1000.0),
+        wall_minutes(ns(md), t.grains, t.dt, 1000.0),
+        t.grains,
+        t.dt
+    );
     crate::outln!("{}", steal_line(ticks));
     Ok(())
 }
 
+/// Wall minutes for `duration` √(d/g̃) of `grains` grains at time step `dt` √(d/g̃) and a
+/// cost of `ns_per_grain_step` ns of wall per grain and step.
+fn wall_minutes(ns_per_grain_step: f64, grains: usize, dt: f64, duration: f64) -> f64 {
+    ns_per_grain_step * 1e-9 * grains as f64 * (duration / dt) / 60.0
+}
+
 #[cfg(test)]
 mod tests {
-    use super::CpuTicks;
+    use super::{CpuTicks, wall_minutes};
+
+    /// The projection is grain-steps times the cost: 1 000 grains for 60 √(d/g̃) at
+    /// dt = 10⁻³ are 6·10⁷ grain-steps, 0.06 s at 1 ns each (10⁻³ min); it scales linearly in
+    /// the cost, the grains and the duration, and inversely in dt.
+    #[test]
+    fn wall_minutes_is_grain_steps_times_cost() {
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs();
+        assert!(close(wall_minutes(1.0, 1000, 1e-3, 60.0), 1e-3));
+        assert!(close(wall_minutes(3.0, 1000, 1e-3, 60.0), 3e-3));
+        assert!(close(wall_minutes(1.0, 4000, 1e-3, 60.0), 4e-3));
+        assert!(close(wall_minutes(1.0, 1000, 2e-3, 60.0), 0.5e-3));
+        assert!(close(wall_minutes(1.0, 1000, 1e-3, 600.0), 1e-2));
+    }
 
     /// The aggregate line of `/proc/stat` (proc(5): user nice system idle iowait irq softirq
     /// steal guest guest_nice): the total is the first eight fields (guest time is already in
