@@ -441,10 +441,11 @@ fn coupled(a: &CoupledBenchArgs) -> Result<()> {
         t.in_flight,
         t.dt
     );
+    let (nc, nd) = (ns(mc), ns(md));
     crate::outln!(
         "coupled ns_per_grain_step={:.2} dem_only ns_per_grain_step={:.2} list_builds_per_1000_steps coupled={:.2} dem_only={:.2}",
-        ns(mc),
-        ns(md),
+        nc,
+        nd,
         1000.0 * t.builds_per_step.0,
         1000.0 * t.builds_per_step.1
     );
@@ -453,15 +454,14 @@ fn coupled(a: &CoupledBenchArgs) -> Result<()> {
     // (README, "What the missed targets would take")
     crate::outln!(
         "flow_cost ns_per_grain_step={:.2} (coupled minus DEM only; a ratio of 1.25 allows {:.2})",
-        ns(mc) - ns(md),
-        0.25 * ns(md)
+        nc - nd,
+        0.25 * nd
     );
+    // (the grains and dt are those of the medians line above)
     crate::outln!(
-        "wall per 1000 sqrt(d/g~) of this scene at these costs: coupled {:.1} min, DEM only {:.1} min ({} grains, dt = {:.3e} sqrt(d/g~), these threads, this machine)",
-        wall_minutes(ns(mc), t.grains, t.dt, 1000.0),
-        wall_minutes(ns(md), t.grains, t.dt, 1000.0),
-        t.grains,
-        t.dt
+        "wall per 1000 sqrt(d/g~) of this scene at these costs: coupled {:.1} min, DEM only {:.1} min (these threads, this machine)",
+        wall_minutes(nc, t.grains, t.dt, 1000.0),
+        wall_minutes(nd, t.grains, t.dt, 1000.0)
     );
     crate::outln!("{}", steal_line(ticks));
     Ok(())
