@@ -94,6 +94,63 @@ fn resumed_run_is_bitwise_identical_to_an_uninterrupted_one() {
     assert!(e.to_string().contains("scene"), "{e}");
 }
 
+/// Asks for a wall-clock checkpoint at every check and keeps each one with its time.
+#[derive(Default)]
+struct Always {
+    kept: Vec<(f64, Vec<u8>)>,
+}
+
+impl Control for Always {
+    fn checkpoint_due(&mut self, _wall: f64) -> bool {
+        true
+    }
+    fn checkpoint(&mut self, bytes: &[u8], r: &RunReport) -> Result<(), CouplingError> {
+        self.kept.push((r.time, bytes.to_vec()));
+        Ok(())
+    }
+}
+
+/// A wall-clock checkpoint that is due is written at the next check of the run loop (every
+/// event, here every statistics sample), not only when that check happens to fall on a
+/// fluid update. Before, the loop waited for an update boundary: with 50 steps per update,
+/// checks land on one about once in 50, and a paper-scale run with
+/// `checkpoint_every: 300` s went more than 8 min without a checkpoint or a status update
+/// (2026-12-24). A checkpoint from between two updates resumes bitwise identically.
+#[test]
+fn due_checkpoints_are_written_between_fluid_updates_and_resume_exactly() {
+    let mut scene = small_saltation();
+    scene.flow.as_mut().unwrap().fluid_every = 50;
+    scene.outputs.checkpoint_every_time = None;
+    let sample = scene.time.sample_every;
+    let here = Path::new(".");
+    let mut a = build(scene.clone(), here, Some(1), |_, _| {}).unwrap();
+    let mut always = Always::default();
+    assert_eq!(a.run(&mut always), StopReason::Duration);
+    let (dt, t_average) = (a.report().dt, a.report().t_average);
+    let times: Vec<f64> = always.kept.iter().map(|k| k.0).collect();
+    let averaging: Vec<f64> = times
+        .iter()
+        .copied()
+        .filter(|&t| t > t_average + sample)
+        .collect();
+    assert!(averaging.len() >= 8, "checkpoints at {times:?}");
+    for w in averaging.windows(2) {
+        assert!(
+            w[1] - w[0] <= sample + 2.0 * dt,
+            "no checkpoint between t = {} and {} (samples every {sample})",
+            w[0],
+            w[1]
+        );
+    }
+    // resume from one in the middle of the window (most checks lie between two updates)
+    let (t_mid, bytes) = &always.kept[always.kept.len() / 2];
+    let mut b = resume(scene.clone(), bytes, Some(2)).unwrap();
+    assert!((b.report().time - t_mid).abs() < 1e-9);
+    assert_eq!(b.run(&mut ()), StopReason::Duration);
+    assert_eq!(a.state_hash(), b.state_hash());
+    assert_eq!(a.report().series, b.report().series);
+}
+
 /// The contact diagnostics are the run's, not the bed preparation's: grains rained onto the
 /// bed while it settled hit the glued layer and overlap more than the run's impacts do, and
 /// used to fill the run maximum (in the contact-law sensitivity runs every run of a campaign

@@ -1,7 +1,7 @@
 //! Checkpoints: the complete state of a run (DEM with contact histories and neighbour list,
-//! fluid, statistics, schedule) in the checksummed binary format of `saltus-dem-core::io`,
-//! written at fluid-update boundaries, so that a resumed run is bitwise identical to an
-//! uninterrupted one.
+//! fluid with its phase in the update cadence and its partial exchange buffers, statistics,
+//! schedule) in the checksummed binary format of `saltus-dem-core::io`, so that a run resumed
+//! from a checkpoint written at any step is bitwise identical to an uninterrupted one.
 
 use saltus_dem_core::io::{BinReader, BinWriter, read_state, write_state};
 use saltus_dem_core::{ContactModel, Dem, DemState};

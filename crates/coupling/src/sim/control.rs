@@ -89,7 +89,9 @@ pub trait Control {
     fn snapshot(&mut self, _index: u64, _t: f64, _grains: &Grains) -> Result<(), CouplingError> {
         Ok(())
     }
-    /// Whether a checkpoint should be written now (called at fluid-update boundaries).
+    /// Whether a checkpoint should be written now (asked after every stretch of steps: at
+    /// every event and at most `MAX_WORK` = 2·10⁶ grain-steps apart, between fluid updates
+    /// or not).
     fn checkpoint_due(&mut self, _wall: f64) -> bool {
         false
     }

@@ -501,12 +501,13 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
                 ctl.report(&rec, self.clock.phase, self.clock.t_end);
                 self.clock.next_report += report_every;
             }
-            let at_boundary = self
-                .fluid
-                .as_ref()
-                .is_none_or(|f| f.steps_since_update == 0);
+            // a checkpoint may fall between two fluid updates: it carries the fluid's phase
+            // and its partial exchange buffers. (Waiting for an update boundary here, as
+            // before, let the wall-clock checkpoints of a paper-scale run lapse for many
+            // minutes: the checks fall on a boundary only when the steps between events
+            // happen to line up with the fluid's cadence.)
             let ckpt_time = t >= self.clock.next_checkpoint - 0.5 * dt;
-            if at_boundary && (ckpt_time || ctl.checkpoint_due(self.wall())) {
+            if ckpt_time || ctl.checkpoint_due(self.wall()) {
                 let bytes = crate::checkpoint::write(self);
                 let report = crate::output::RunReport::of(self);
                 ctl.checkpoint(&bytes, &report)?;
