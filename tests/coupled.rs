@@ -115,7 +115,8 @@ impl Control for Always {
 /// fluid update. Before, the loop waited for an update boundary: with 50 steps per update,
 /// checks land on one about once in 50, and a paper-scale run with
 /// `checkpoint_every: 300` s went more than 8 min without a checkpoint or a status update
-/// (2026-12-24). A checkpoint from between two updates resumes bitwise identically.
+/// (2026-12-24). A checkpoint from between two updates (the grains carrying a partly
+/// accumulated drag impulse) resumes bitwise identically.
 #[test]
 fn due_checkpoints_are_written_between_fluid_updates_and_resume_exactly() {
     let mut scene = small_saltation();
@@ -142,13 +143,26 @@ fn due_checkpoints_are_written_between_fluid_updates_and_resume_exactly() {
             w[1]
         );
     }
-    // resume from one in the middle of the window (most checks lie between two updates)
-    let (t_mid, bytes) = &always.kept[always.kept.len() / 2];
-    let mut b = resume(scene.clone(), bytes, Some(2)).unwrap();
-    assert!((b.report().time - t_mid).abs() < 1e-9);
+    // resume from the first checkpoint of the window's second half that lies between two
+    // fluid updates
+    let mut b = always.kept[always.kept.len() / 2..]
+        .iter()
+        .map(|(t, bytes)| (*t, resume(scene.clone(), bytes, Some(2)).unwrap()))
+        .find(|(_, b)| b.steps_since_fluid_update().is_some_and(|k| k != 0))
+        .map(|(t, b)| {
+            assert!((b.report().time - t).abs() < 1e-9);
+            b
+        })
+        .expect("a checkpoint between two fluid updates");
     assert_eq!(b.run(&mut ()), StopReason::Duration);
     assert_eq!(a.state_hash(), b.state_hash());
-    assert_eq!(a.report().series, b.report().series);
+    let (ra, rb) = (a.report(), b.report());
+    assert_eq!(ra.steps, rb.steps);
+    assert_eq!(ra.series, rb.series);
+    assert_eq!(
+        ra.fluid.as_ref().unwrap().u_final,
+        rb.fluid.as_ref().unwrap().u_final
+    );
 }
 
 /// The contact diagnostics are the run's, not the bed preparation's: grains rained onto the

@@ -1,7 +1,8 @@
-//! Checkpoints: the complete state of a run (DEM with contact histories and neighbour list,
-//! fluid with its phase in the update cadence and its partial exchange buffers, statistics,
-//! schedule) in the checksummed binary format of `saltus-dem-core::io`, so that a run resumed
-//! from a checkpoint written at any step is bitwise identical to an uninterrupted one.
+//! Checkpoints: the complete state of a run (DEM with contact histories, neighbour list and
+//! the grains' drag impulse accumulated since the last fluid update; fluid with its phase in
+//! the update cadence; statistics; schedule) in the checksummed binary format of
+//! `saltus-dem-core::io`, so that a run resumed from a checkpoint written at any step, between
+//! fluid updates or not, is bitwise identical to an uninterrupted one.
 
 use saltus_dem_core::io::{BinReader, BinWriter, read_state, write_state};
 use saltus_dem_core::{ContactModel, Dem, DemState};

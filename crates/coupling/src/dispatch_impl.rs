@@ -121,6 +121,9 @@ pub trait Runnable {
     fn step(&mut self, steps: u64) -> Result<(), CouplingError>;
     /// Counts the wall clock from `start` ([`Simulation::set_wall_start`]).
     fn set_wall_start(&mut self, start: std::time::Instant);
+    /// The fluid's phase in its update cadence: DEM steps since the last fluid update
+    /// (0 at an update boundary; `None` without a flow).
+    fn steps_since_fluid_update(&self) -> Option<u64>;
 }
 
 impl<D: DragLaw + 'static, C: ContactModel + Copy + 'static, T: TurbulenceClosure + 'static>
@@ -146,6 +149,9 @@ impl<D: DragLaw + 'static, C: ContactModel + Copy + 'static, T: TurbulenceClosur
     }
     fn set_wall_start(&mut self, start: std::time::Instant) {
         Simulation::set_wall_start(self, start)
+    }
+    fn steps_since_fluid_update(&self) -> Option<u64> {
+        self.fluid.as_ref().map(|f| f.steps_since_update as u64)
     }
     fn state_hash(&self) -> u64 {
         let mut h = Fnv(self.dem.state_hash());

@@ -89,9 +89,10 @@ pub trait Control {
     fn snapshot(&mut self, _index: u64, _t: f64, _grains: &Grains) -> Result<(), CouplingError> {
         Ok(())
     }
-    /// Whether a checkpoint should be written now (asked after every stretch of steps: at
-    /// every event and at most `MAX_WORK` = 2·10⁶ grain-steps apart, between fluid updates
-    /// or not).
+    /// Whether a checkpoint should be written now. Asked after every stretch of steps,
+    /// between fluid updates or not: at every event and at least every
+    /// max(2·10⁶ / grains, 1) steps; not asked when a simulated-time checkpoint
+    /// (`outputs.checkpoint_every_time`) is written anyway.
     fn checkpoint_due(&mut self, _wall: f64) -> bool {
         false
     }

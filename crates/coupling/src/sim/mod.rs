@@ -502,10 +502,11 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
                 self.clock.next_report += report_every;
             }
             // a checkpoint may fall between two fluid updates: it carries the fluid's phase
-            // and its partial exchange buffers. (Waiting for an update boundary here, as
-            // before, let the wall-clock checkpoints of a paper-scale run lapse for many
-            // minutes: the checks fall on a boundary only when the steps between events
-            // happen to line up with the fluid's cadence.)
+            // and the grains' drag impulse accumulated since the last update (in the DEM
+            // state). (Waiting for an update boundary here, as before, let the wall-clock
+            // checkpoints of a paper-scale run lapse for many minutes: the checks fall on a
+            // boundary only when the steps between events happen to line up with the
+            // fluid's cadence.)
             let ckpt_time = t >= self.clock.next_checkpoint - 0.5 * dt;
             if ckpt_time || ctl.checkpoint_due(self.wall()) {
                 let bytes = crate::checkpoint::write(self);
