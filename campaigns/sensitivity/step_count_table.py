@@ -1,0 +1,189 @@
+#!/usr/bin/env python3
+"""Tabulates the step-count study (paper_scale_k.campaign.ron; docs/sensitivity.md).
+
+    python3 campaigns/sensitivity/step_count_table.py DIR [--from T0] [--to T1] [--bin W]
+
+DIR is the campaign directory (it holds runs/<id>/). For every run with a summary.json, Q is
+averaged over one window [T0, T1] of simulated time common to all runs, from its
+timeseries.csv, with the batch-means error by blocking (Flyvbjerg & Petersen 1989, as
+saltus_analysis::stats::batch_means_converged). The run's own estimate (from its detected
+start of stationarity to its end) is printed beside it. Per stiffness: the mean of the
+runs' window means and the spread of the seeds over sqrt(n); then Q(t) in bins of W of
+simulated time from the start of averaging, per seed (seeds in ascending order). Units: Q in rho_p d sqrt(g~ d),
+times in sqrt(d/g~), lengths in d, wall in s. Standard library only.
+"""
+
+import argparse
+import csv
+import json
+import math
+import os
+import sys
+
+
+def blocking_error(xs):
+    """Mean and error as batch_means_converged: the first plateau of the blocked estimates."""
+    n = len(xs)
+    if n < 16:
+        raise ValueError(f"only {n} samples in the window (need >= 16)")
+    mean = sum(xs) / n
+    data = list(xs)
+    est = []
+    while len(data) >= 8:
+        m = len(data)
+        var = sum((x - mean) ** 2 for x in data) / (m - 1)
+        err = math.sqrt(var / m)
+        est.append((err, err / math.sqrt(2.0 * (m - 1))))
+        data = [0.5 * (data[2 * i] + data[2 * i + 1]) for i in range(m // 2)]
+    for (e0, u0), (e1, _) in zip(est, est[1:]):
+        if e0 > 0 and e0 - u0 <= e1 <= e0 + u0:
+            return mean, max(e0, e1)
+    return mean, max(e for e, _ in est)
+
+
+def value(x):
+    """The number of a summary entry ({"value": v, ...}, {"value": v, "error": e} or v)."""
+    if isinstance(x, dict):
+        return x.get("value")
+    return x
+
+
+def run_row(rundir, t0, t1):
+    with open(os.path.join(rundir, "summary.json")) as f:
+        s = json.load(f)
+    ts, qs, series = [], [], []
+    with open(os.path.join(rundir, "timeseries.csv")) as f:
+        rows = csv.reader(f)
+        header = next(rows)
+        if not header[0].startswith("t [") or not header[1].startswith("Q ["):
+            raise ValueError(f"{rundir}/timeseries.csv: unexpected header {header[:2]}")
+        for r in rows:
+            t = float(r[0])
+            series.append((t, float(r[1])))
+            if t >= t0 and (t1 is None or t <= t1):
+                ts.append(t)
+                qs.append(float(r[1]))
+    q, e = blocking_error(qs)
+    res = s.get("results") or {}
+    qrun = res.get("Q") or {}
+    eq = s.get("equilibration") or {}
+    diag = s.get("diagnostics") or {}
+    num = s.get("numerics") or {}
+    contact = s.get("contact") or {}
+    k = None
+    for v in contact.values() if isinstance(contact, dict) else []:
+        if isinstance(v, dict) and "stiffness" in v:
+            k = v["stiffness"]
+    if k is None:
+        k = contact.get("stiffness") if isinstance(contact, dict) else None
+    return {
+        "id": os.path.basename(rundir),
+        "k": k,
+        "seed": (s.get("scene") or {}).get("seed"),
+        "dt": value(num.get("dt")),
+        "steps": num.get("steps"),
+        "t_end": value((s.get("time") or {}).get("simulated")),
+        "wall": value((s.get("time") or {}).get("wall")),
+        "window": (ts[0], ts[-1], len(ts)),
+        "q": q,
+        "q_err": e,
+        "q_run": qrun.get("value"),
+        "q_run_err": qrun.get("error"),
+        "stationary": eq.get("stationary"),
+        "t_kept": value(eq.get("t_kept")),
+        "p99": value(diag.get("impact_peak_overlap_p99")),
+        "max_overlap": value(diag.get("run_max_overlap")),
+        "top_hits": diag.get("top_hits"),
+        "glued": diag.get("glued_layer_impacts"),
+        "series": series,
+    }
+
+
+def fmt(x, spec):
+    return "-" if x is None else format(x, spec)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("dir")
+    ap.add_argument("--from", dest="t0", type=float, default=185.0,
+                    help="window start, sqrt(d/g~) (default 185)")
+    ap.add_argument("--to", dest="t1", type=float, default=None,
+                    help="window end, sqrt(d/g~) (default: each run's end)")
+    ap.add_argument("--bin", type=float, default=25.0,
+                    help="bin width of the Q(t) table, sqrt(d/g~) (default 25)")
+    a = ap.parse_args()
+    if not a.bin > 0:
+        sys.exit(f"error: --bin {a.bin}: must be > 0 (sqrt(d/g~))")
+    runs = os.path.join(a.dir, "runs")
+    if not os.path.isdir(runs):
+        sys.exit(f"error: {runs} is not a directory (DIR must be a campaign directory)")
+    rows = []
+    for name in sorted(os.listdir(runs)):
+        d = os.path.join(runs, name)
+        if not os.path.isfile(os.path.join(d, "summary.json")):
+            print(f"# {name}: no summary.json yet, left out", file=sys.stderr)
+            continue
+        try:
+            rows.append(run_row(d, a.t0, a.t1))
+        except (ValueError, OSError, KeyError, json.JSONDecodeError) as e:
+            print(f"# {name}: {e}, left out", file=sys.stderr)
+    print("| k (m g~/d) | seed | dt | t_end | wall (s) | window [t0, t1] (samples) "
+          "| Q over the window | Q of the run (from t_kept; stationary?) "
+          "| impact p99, run max overlap (d) | top hits, glued-layer impacts |")
+    print("| --- " * 10 + "|")
+    for r in sorted(rows, key=lambda r: (-(r["k"] or 0), r["seed"] or 0)):
+        w = r["window"]
+        print(f"| {fmt(r['k'], '.4g')} | {r['seed']} | {fmt(r['dt'], '.4g')} "
+              f"| {fmt(r['t_end'], '.1f')} | {fmt(r['wall'], '.0f')} "
+              f"| [{w[0]:.1f}, {w[1]:.1f}] ({w[2]}) | {r['q']:.4f} ± {r['q_err']:.4f} "
+              f"| {fmt(r['q_run'], '.4f')} ± {fmt(r['q_run_err'], '.4f')} "
+              f"(from {fmt(r['t_kept'], '.1f')}; {r['stationary']}) "
+              f"| {fmt(r['p99'], '.3f')}, {fmt(r['max_overlap'], '.3f')} "
+              f"| {r['top_hits']}, {r['glued']} |")
+    print()
+    print("| k (m g~/d) | runs | mean Q over the window ± seed spread/sqrt(n) "
+          "| mean of the runs' own errors | wall per run (s) |")
+    print("| --- | --- | --- | --- | --- |")
+    for k in sorted({r["k"] for r in rows}, key=lambda k: -(k or 0)):
+        g = [r for r in rows if r["k"] == k]
+        qs = [r["q"] for r in g]
+        m = sum(qs) / len(qs)
+        spread = (math.sqrt(sum((q - m) ** 2 for q in qs) / (len(qs) - 1) / len(qs))
+                  if len(qs) > 1 else float("nan"))
+        err = sum(r["q_err"] for r in g) / len(g)
+        wall = sum(r["wall"] or 0 for r in g) / len(g)
+        print(f"| {fmt(k, '.4g')} | {len(g)} | {m:.4f} ± {spread:.4f} | {err:.4f} | {wall:.0f} |")
+    # Q(t) in bins, per seed (bins a run does not reach in full are left out for it)
+    starts = [r["series"][0][0] for r in rows if r["series"]]
+    if not starts:
+        return
+    t_start = min(starts)
+    print()
+    print(f"Q(t) per seed, in bins of {a.bin:g} from t = {t_start:.1f} (sqrt(d/g~)):")
+    print()
+    ks = sorted({r["k"] for r in rows}, key=lambda k: -(k or 0))
+    t_last = max(r["series"][-1][0] for r in rows if r["series"])
+    edges = []
+    lo = t_start
+    while lo + a.bin <= t_last + 1e-9:
+        edges.append((lo, lo + a.bin))
+        lo += a.bin
+    print("| t | " + " | ".join(f"k = {fmt(k, '.4g')}" for k in ks) + " |")
+    print("| --- " * (len(ks) + 1) + "|")
+    for lo, hi in edges:
+        cells = []
+        for k in ks:
+            means = []
+            for r in sorted(rows, key=lambda r: r["seed"] or 0):
+                if r["k"] != k or not r["series"] or r["series"][-1][0] < hi - 1e-9:
+                    continue
+                v = [q for t, q in r["series"] if lo <= t < hi]
+                if v:
+                    means.append(sum(v) / len(v))
+            cells.append(" ".join(f"{m:.3f}" for m in means) if means else "-")
+        print(f"| {lo:.0f}-{hi:.0f} | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()
