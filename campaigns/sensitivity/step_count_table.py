@@ -4,12 +4,14 @@
     python3 campaigns/sensitivity/step_count_table.py DIR [--from T0] [--to T1] [--bin W]
 
 DIR is the campaign directory (it holds runs/<id>/). For every run with a summary.json, Q is
-averaged over one window [T0, T1] of simulated time common to all runs, from its
+averaged over the window [T0, T1] of simulated time (give --to for a window common to all
+runs; without it each run's window ends at its own end), from its
 timeseries.csv, with the batch-means error by blocking (Flyvbjerg & Petersen 1989, as
 saltus_analysis::stats::batch_means_converged). The run's own estimate (from its detected
 start of stationarity to its end) is printed beside it. Per stiffness: the mean of the
 runs' window means and the spread of the seeds over sqrt(n); then Q(t) in bins of W of
-simulated time from the start of averaging, per seed (seeds in ascending order). Units: Q in rho_p d sqrt(g~ d),
+simulated time from the earliest start of averaging, per seed (seeds in ascending order;
+a bin a run does not cover in full, at its start or its end, is left out for it). Units: Q in rho_p d sqrt(g~ d),
 times in sqrt(d/g~), lengths in d, wall in s. Standard library only.
 """
 
@@ -96,6 +98,7 @@ def run_row(rundir, t0, t1):
         "top_hits": diag.get("top_hits"),
         "glued": diag.get("glued_layer_impacts"),
         "series": series,
+        "sample": (series[1][0] - series[0][0]) if len(series) > 1 else 0.0,
     }
 
 
@@ -115,6 +118,8 @@ def main():
     a = ap.parse_args()
     if not a.bin > 0:
         sys.exit(f"error: --bin {a.bin}: must be > 0 (sqrt(d/g~))")
+    if a.t1 is not None and not a.t1 > a.t0:
+        sys.exit(f"error: --to {a.t1} must be above --from {a.t0} (sqrt(d/g~))")
     runs = os.path.join(a.dir, "runs")
     if not os.path.isdir(runs):
         sys.exit(f"error: {runs} is not a directory (DIR must be a campaign directory)")
@@ -152,9 +157,11 @@ def main():
         spread = (math.sqrt(sum((q - m) ** 2 for q in qs) / (len(qs) - 1) / len(qs))
                   if len(qs) > 1 else float("nan"))
         err = sum(r["q_err"] for r in g) / len(g)
-        wall = sum(r["wall"] or 0 for r in g) / len(g)
-        print(f"| {fmt(k, '.4g')} | {len(g)} | {m:.4f} ± {spread:.4f} | {err:.4f} | {wall:.0f} |")
-    # Q(t) in bins, per seed (bins a run does not reach in full are left out for it)
+        walls = [r["wall"] for r in g if r["wall"] is not None]
+        wall = sum(walls) / len(walls) if len(walls) == len(g) else None
+        print(f"| {fmt(k, '.4g')} | {len(g)} | {m:.4f} ± {spread:.4f} | {err:.4f} "
+              f"| {fmt(wall, '.0f')} |")
+    # Q(t) in bins, per seed (bins a run does not cover in full are left out for it)
     starts = [r["series"][0][0] for r in rows if r["series"]]
     if not starts:
         return
@@ -176,12 +183,13 @@ def main():
         for k in ks:
             means = []
             for r in sorted(rows, key=lambda r: r["seed"] or 0):
-                if r["k"] != k or not r["series"] or r["series"][-1][0] < hi - 1e-9:
+                if r["k"] != k:
                     continue
                 v = [q for t, q in r["series"] if lo <= t < hi]
-                if v:
-                    means.append(sum(v) / len(v))
-            cells.append(" ".join(f"{m:.3f}" for m in means) if means else "-")
+                full = (r["series"] and r["series"][-1][0] >= hi - 1e-9
+                        and r["series"][0][0] <= lo + r["sample"] + 1e-9)
+                means.append(f"{sum(v) / len(v):.3f}" if v and full else "-")
+            cells.append(" ".join(means) if means else "-")
         print(f"| {lo:.0f}-{hi:.0f} | " + " | ".join(cells) + " |")
 
 
