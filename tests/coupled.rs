@@ -16,17 +16,20 @@ fn scene_file(name: &str) -> Scene {
     Scene::parse(&std::fs::read_to_string(scenes_dir().join(name)).unwrap()).unwrap()
 }
 
-/// Keeps the first checkpoint's bytes.
+/// Keeps every checkpoint with its simulated time; with `always_due`, asks for a wall-clock
+/// checkpoint at every check of the run loop.
 #[derive(Default)]
 struct Keep {
-    bytes: Option<Vec<u8>>,
+    kept: Vec<(f64, Vec<u8>)>,
+    always_due: bool,
 }
 
 impl Control for Keep {
-    fn checkpoint(&mut self, bytes: &[u8], _r: &RunReport) -> Result<(), CouplingError> {
-        if self.bytes.is_none() {
-            self.bytes = Some(bytes.to_vec());
-        }
+    fn checkpoint_due(&mut self, _wall: f64) -> bool {
+        self.always_due
+    }
+    fn checkpoint(&mut self, bytes: &[u8], r: &RunReport) -> Result<(), CouplingError> {
+        self.kept.push((r.time, bytes.to_vec()));
         Ok(())
     }
 }
@@ -59,7 +62,12 @@ fn resumed_run_is_bitwise_identical_to_an_uninterrupted_one() {
     let mut a = build(scene.clone(), here, Some(2), |_, _| {}).unwrap();
     let mut keep = Keep::default();
     assert_eq!(a.run(&mut keep), StopReason::Duration);
-    let bytes = keep.bytes.expect("a checkpoint was written at t0 + 1.6");
+    let bytes = keep
+        .kept
+        .first()
+        .expect("a checkpoint was written at t0 + 1.6")
+        .1
+        .clone();
     // the cut lies inside the averaging window: statistics must continue exactly too
     let ra = a.report();
     assert!(ra.series[0].len() > 10);
@@ -94,27 +102,11 @@ fn resumed_run_is_bitwise_identical_to_an_uninterrupted_one() {
     assert!(e.to_string().contains("scene"), "{e}");
 }
 
-/// Asks for a wall-clock checkpoint at every check and keeps each one with its time.
-#[derive(Default)]
-struct Always {
-    kept: Vec<(f64, Vec<u8>)>,
-}
-
-impl Control for Always {
-    fn checkpoint_due(&mut self, _wall: f64) -> bool {
-        true
-    }
-    fn checkpoint(&mut self, bytes: &[u8], r: &RunReport) -> Result<(), CouplingError> {
-        self.kept.push((r.time, bytes.to_vec()));
-        Ok(())
-    }
-}
-
 /// A wall-clock checkpoint that is due is written at the next check of the run loop (every
 /// event, here every statistics sample), not only when that check happens to fall on a
 /// fluid update. Before, the loop waited for an update boundary: with 50 steps per update,
 /// checks land on one about once in 50, and a paper-scale run with
-/// `checkpoint_every: 300` s went more than 8 min without a checkpoint or a status update
+/// `checkpoint_every: 300` s went at least 19.6 min without a checkpoint or a status update
 /// (2026-12-24). A checkpoint from between two updates (the grains carrying a partly
 /// accumulated drag impulse) resumes bitwise identically.
 #[test]
@@ -125,7 +117,10 @@ fn due_checkpoints_are_written_between_fluid_updates_and_resume_exactly() {
     let sample = scene.time.sample_every;
     let here = Path::new(".");
     let mut a = build(scene.clone(), here, Some(1), |_, _| {}).unwrap();
-    let mut always = Always::default();
+    let mut always = Keep {
+        always_due: true,
+        ..Keep::default()
+    };
     assert_eq!(a.run(&mut always), StopReason::Duration);
     let (dt, t_average) = (a.report().dt, a.report().t_average);
     let times: Vec<f64> = always.kept.iter().map(|k| k.0).collect();
