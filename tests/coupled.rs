@@ -80,7 +80,15 @@ fn resumed_run_is_bitwise_identical_to_an_uninterrupted_one() {
     // resume on a different thread count
     let mut b = resume(scene.clone(), &bytes, Some(1)).unwrap();
     assert!(b.report().time < ra.time - 1.0);
-    assert_eq!(b.run(&mut ()), StopReason::Duration);
+    let mut kept_b = Keep::default();
+    assert_eq!(b.run(&mut kept_b), StopReason::Duration);
+    // the resumed run writes the next checkpoint 1.6 later, not the one it resumed from
+    // again (which it did one step after resuming while the clock advanced only after the
+    // write)
+    let resumed_at = keep.kept[0].0;
+    let b_times: Vec<f64> = kept_b.kept.iter().map(|k| k.0).collect();
+    let a_times: Vec<f64> = keep.kept[1..].iter().map(|k| k.0).collect();
+    assert_eq!(b_times, a_times, "resumed at t = {resumed_at}");
     assert_eq!(a.state_hash(), b.state_hash());
     let rb = b.report();
     assert_eq!(ra.steps, rb.steps);

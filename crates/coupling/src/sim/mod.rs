@@ -509,12 +509,15 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
             // fluid's cadence.)
             let ckpt_time = t >= self.clock.next_checkpoint - 0.5 * dt;
             if ckpt_time || ctl.checkpoint_due(self.wall()) {
-                let bytes = crate::checkpoint::write(self);
-                let report = crate::output::RunReport::of(self);
-                ctl.checkpoint(&bytes, &report)?;
+                // the clock advances before it is written, as for samples, reports and
+                // snapshots above: a run resumed from this checkpoint then waits for the
+                // next one instead of writing the same checkpoint again one step later
                 if ckpt_time {
                     self.clock.next_checkpoint += ckpt_every.unwrap_or(f64::INFINITY);
                 }
+                let bytes = crate::checkpoint::write(self);
+                let report = crate::output::RunReport::of(self);
+                ctl.checkpoint(&bytes, &report)?;
             }
             if t >= self.clock.t_end - 0.5 * dt {
                 self.clock.phase = Phase::Done;
