@@ -1,7 +1,7 @@
 //! Campaign analysis on synthetic records with known thresholds: eq. (taug) with slope 1,
 //! the free-slope diagnostic, the Q(Θ) extrapolation, ceased runs, disagreement, regime.
 
-use saltus_analysis::campaign::{DragInfo, RunRecord, ValueErr, analyze};
+use saltus_analysis::campaign::{DragInfo, RunRecord, TimeSeries, ValueErr, analyze};
 use saltus_analysis::laws::f_s;
 use serde_json::json;
 
@@ -62,6 +62,7 @@ fn runs(s: f64, ga: f64, tt: f64, sigma: f64, h0: f64) -> Vec<RunRecord> {
                 t_stationary: None,
                 averaged_kept: None,
                 wall: None,
+                window: None,
             }
         })
         .collect()
@@ -282,4 +283,82 @@ fn records_from_summaries_treat_missing_fields_as_unknown() {
     // a summary without a condition is an error naming the field
     let e = RunRecord::from_summary("z", &json!({"status": "finished"})).unwrap_err();
     assert!(e.to_string().contains('s'));
+}
+
+/// `timeseries.csv` as a run writes it (crates/coupling/src/output.rs): t, Q, Q+, tau_g0, M0.
+fn timeseries_csv(n: usize, q: impl Fn(f64) -> f64) -> String {
+    let mut s = String::from(
+        "t [sqrt(d/g~)],Q [rho_p d sqrt(g~ d)],Q+ [rho_p nu],tau_g0 [rho_p g~ d],M0 [rho_p d]\n",
+    );
+    for k in 0..n {
+        let t = 100.0 + 0.5 * k as f64;
+        s += &format!("{t},{},{},{},{}\n", q(t), 99.0, 0.01 + 1e-4 * t, 2.0 * q(t));
+    }
+    s
+}
+
+/// A window takes exactly the samples with t0 <= t <= t1 (both ends included): here
+/// Q = t - 100 over t = 100, 100.5, ..., so the window 110:125.5 holds the 32 samples
+/// Q = 10, 10.5, ..., 25.5 with mean 17.75 and M0 = 2 Q with mean 35.5 exactly.
+#[test]
+fn a_window_averages_exactly_its_samples() {
+    let series = TimeSeries::parse(&timeseries_csv(200, |t| t - 100.0)).unwrap();
+    assert_eq!(series.t.len(), 200);
+    let mut rec = runs(2000.0, 10.0, 0.01, 1e-4, 5.0).remove(0);
+    rec.stationary = Some(true);
+    rec.rewindow(&series, 110.0, 125.5).unwrap();
+    let q = rec.q.unwrap();
+    assert_eq!(q.value, 17.75);
+    assert_eq!(rec.m0, Some(35.5));
+    let tg = rec.tau_g0.unwrap();
+    assert!((tg.value - (0.01 + 1e-4 * 117.75)).abs() < 1e-15, "{tg:?}");
+    // the error is the blocking estimate of exactly these samples
+    let inside: Vec<f64> = (0..32).map(|k| 10.0 + 0.5 * k as f64).collect();
+    let (_, e) = saltus_analysis::stats::batch_means_converged(&inside).unwrap();
+    assert_eq!(q.error, Some(e));
+    assert_eq!(rec.window, Some([110.0, 125.5]));
+    assert_eq!(rec.t_stationary, Some(110.0));
+    assert_eq!(rec.averaged_kept, Some(15.5));
+    // not assessed over the new window
+    assert_eq!(rec.stationary, None);
+    // the last 20 % of 32 samples (6.4, rounded to 6): Q = 23, 23.5, ..., 25.5, mean 24.25
+    assert_eq!(rec.q_last_quarter, Some(24.25));
+    assert_eq!(rec.ceased_reported, Some(false));
+}
+
+/// A window whose tail has no transport is flagged as ceased by the one definition
+/// (`transport_ceased`), and the run then leaves the fits; bad windows are refused with
+/// the field named.
+#[test]
+fn a_window_reports_cessation_and_refuses_bad_windows() {
+    let series =
+        TimeSeries::parse(&timeseries_csv(100, |t| if t < 130.0 { 1.0 } else { 0.0 })).unwrap();
+    let mut rec = runs(2000.0, 10.0, 0.01, 1e-4, 5.0).remove(0);
+    rec.rewindow(&series, 100.0, 139.0).unwrap();
+    assert_eq!(rec.ceased_reported, Some(true));
+    for (t0, t1) in [(120.0, 110.0), (110.0, f64::NAN), (140.0, 140.0)] {
+        let e = rec.rewindow(&series, t0, t1).unwrap_err().to_string();
+        assert!(e.contains("window") && e.contains("t0 < t1"), "{e}");
+    }
+    // 15 samples: t = 100 ... 107
+    let e = rec.rewindow(&series, 100.0, 107.0).unwrap_err().to_string();
+    assert!(e.contains("= 15") && e.contains("at least 16"), "{e}");
+}
+
+/// Malformed series are refused with the line and what is wrong.
+#[test]
+fn malformed_timeseries_are_refused_with_the_line() {
+    let good = timeseries_csv(3, |_| 1.0);
+    let e = TimeSeries::parse("").unwrap_err().to_string();
+    assert!(e.contains("empty"), "{e}");
+    let e = TimeSeries::parse("t [s],Q [x]\n1,2\n")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("tau_g0"), "{e}");
+    let bad = good.replacen("100.5,1,", "100.5,x,", 1);
+    let e = TimeSeries::parse(&bad).unwrap_err().to_string();
+    assert!(e.contains("line 3") && e.contains("not a number"), "{e}");
+    let back = good.replacen("101,", "100.5,", 1);
+    let e = TimeSeries::parse(&back).unwrap_err().to_string();
+    assert!(e.contains("line 4") && e.contains("does not follow"), "{e}");
 }

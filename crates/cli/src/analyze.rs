@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 
-use saltus_analysis::campaign::{Records, RunRecord, analyze};
+use saltus_analysis::campaign::{Records, RunRecord, TimeSeries, analyze};
 
 /// Arguments of `saltus analyze`.
 #[derive(Debug, Args)]
@@ -21,6 +21,59 @@ pub struct AnalyzeArgs {
     /// Tables only, no figures.
     #[arg(long)]
     pub no_figures: bool,
+    /// Re-average every run's Q, tau_g0 and M0 over one common window T0:T1 of simulated
+    /// time (sqrt(d/g~)), from its timeseries.csv, with blocking errors, instead of each
+    /// run's own window (hop height, z_bar, tau_f(z_s) stay the run's own). Needs a campaign
+    /// directory; a run with fewer than 16 samples in the window is left out. Default
+    /// output: DIR/analysis-window-T0-T1, records in it (DIR/records.json is not touched).
+    #[arg(long, value_name = "T0:T1", value_parser = parse_window)]
+    pub window: Option<(f64, f64)>,
+}
+
+/// Parses `--window T0:T1` (two finite times, T0 < T1).
+fn parse_window(s: &str) -> Result<(f64, f64), String> {
+    let (a, b) = s
+        .split_once(':')
+        .ok_or_else(|| format!("--window {s:?}: expected T0:T1, e.g. 185:310"))?;
+    let num = |x: &str| {
+        x.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("--window {s:?}: {x:?} is not a finite time (sqrt(d/g~))"))
+    };
+    let (t0, t1) = (num(a)?, num(b)?);
+    if t0 >= t1 {
+        return Err(format!("--window {s:?}: T0 = {t0} must be below T1 = {t1}"));
+    }
+    Ok((t0, t1))
+}
+
+/// Re-averages the records of campaign `dir` over `window` from each run's timeseries.csv
+/// (`RunRecord::rewindow`); runs it cannot re-average are left out, each with a line saying
+/// why.
+fn rewindow_all(dir: &Path, records: Vec<RunRecord>, (t0, t1): (f64, f64)) -> Vec<RunRecord> {
+    let mut kept = Vec::with_capacity(records.len());
+    for mut rec in records {
+        let p = dir.join("runs").join(&rec.id).join("timeseries.csv");
+        let res = std::fs::read_to_string(&p)
+            .map_err(|e| e.to_string())
+            .and_then(|text| TimeSeries::parse(&text).map_err(|e| e.to_string()))
+            .and_then(|series| {
+                let span = series
+                    .t
+                    .first()
+                    .zip(series.t.last())
+                    .map_or("no samples".to_string(), |(a, b)| format!("t = {a}-{b}"));
+                rec.rewindow(&series, t0, t1)
+                    .map_err(|e| format!("{e} (its series covers {span})"))
+            });
+        match res {
+            Ok(()) => kept.push(rec),
+            Err(e) => eprintln!("{}: left out of the window {t0}:{t1}: {e}", p.display()),
+        }
+    }
+    kept
 }
 
 /// The run ids of a campaign directory: from manifest.json, else the runs/ directories.
@@ -87,7 +140,43 @@ fn tau_f_at(fluid_csv: &Path, z: f64) -> Option<f64> {
 
 /// Runs `saltus analyze`.
 pub fn run(args: &AnalyzeArgs) -> Result<()> {
-    let (records, out) = if args.input.is_dir() {
+    let (records, out) = if let Some(w) = args.window {
+        if !args.input.is_dir() {
+            bail!(
+                "--window needs a campaign directory (it reads each run's timeseries.csv), \
+                 not the records file {}",
+                args.input.display()
+            );
+        }
+        let (records, missing) = records_of(&args.input)?;
+        if missing > 0 {
+            eprintln!("{missing} run(s) have no summary.json yet (pending): left out");
+        }
+        let records = rewindow_all(&args.input, records, w);
+        if records.is_empty() {
+            bail!(
+                "no run has 16 or more samples in the window {}:{}: nothing to analyse",
+                w.0,
+                w.1
+            );
+        }
+        let out = args
+            .out
+            .clone()
+            .unwrap_or_else(|| args.input.join(format!("analysis-window-{}-{}", w.0, w.1)));
+        std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+        let file = out.join("records.json");
+        let text = serde_json::to_string_pretty(&Records::new(records.clone()))? + "\n";
+        saltus_dem_core::io::write_atomic(&file, text.as_bytes())?;
+        eprintln!(
+            "Q, tau_g0 and M0 of {} runs re-averaged over t = {}-{} sqrt(d/g~); records in {}",
+            records.len(),
+            w.0,
+            w.1,
+            file.display()
+        );
+        (records, out)
+    } else if args.input.is_dir() {
         let (records, missing) = records_of(&args.input)?;
         if missing > 0 {
             eprintln!("{missing} run(s) have no summary.json yet (pending): left out");

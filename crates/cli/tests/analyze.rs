@@ -97,3 +97,64 @@ fn the_committed_tables_hold_the_generating_thresholds() {
     assert!(line("A_th0.05_unstable").contains("status unstable"));
     assert!(line("B_th0.05_not_stationary").contains("never stationary"));
 }
+
+/// `saltus analyze DIR --window T0:T1` re-averages each run's Q over the common window from
+/// its timeseries.csv: run `a` (Q = t − 100 at t = 100, 100.5, ...) averages the 32 samples
+/// Q = 10 ... 25.5 of the window 110:125.5 to 17.75 exactly; run `b`, whose series ends at
+/// t = 112, is left out with a message naming it; the records go to the window's own
+/// directory and DIR/records.json is not written. Bad windows and a records file are refused.
+#[test]
+fn analyze_re_averages_runs_over_a_common_window() {
+    let dir = std::env::temp_dir().join(format!("saltus-analyze-window-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let header =
+        "t [sqrt(d/g~)],Q [rho_p d sqrt(g~ d)],Q+ [rho_p nu],tau_g0 [rho_p g~ d],M0 [rho_p d]\n";
+    for (id, n) in [("a", 200), ("b", 25)] {
+        let run = dir.join("runs").join(id);
+        std::fs::create_dir_all(&run).unwrap();
+        let summary = serde_json::json!({
+            "status": "finished",
+            "condition": {"s": {"value": 2000.0}, "Ga": {"value": 10.0}, "Theta": {"value": 0.02}},
+            "results": {"Q": {"value": 1.0, "error": 0.1}},
+        });
+        std::fs::write(run.join("summary.json"), summary.to_string()).unwrap();
+        let mut ts = String::from(header);
+        for k in 0..n {
+            let t = 100.0 + 0.5 * k as f64;
+            ts += &format!("{t},{},0,0.01,1\n", t - 100.0);
+        }
+        std::fs::write(run.join("timeseries.csv"), ts).unwrap();
+    }
+    let d = dir.to_str().unwrap();
+    let (code, o, e) = saltus(&["analyze", d, "--window", "110:125.5", "--no-figures"]);
+    assert_eq!(code, 0, "{o}{e}");
+    assert!(e.contains("runs/b/timeseries.csv: left out"), "{e}");
+    assert!(e.contains("t = 100-112"), "{e}");
+    let out = dir.join("analysis-window-110-125.5");
+    let rec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("records.json")).unwrap()).unwrap();
+    let runs = rec["records"].as_array().unwrap();
+    assert_eq!(runs.len(), 1, "{rec}");
+    assert_eq!(runs[0]["id"], "a");
+    assert_eq!(runs[0]["q"]["value"].as_f64(), Some(17.75));
+    assert_eq!(runs[0]["window"], serde_json::json!([110.0, 125.5]));
+    assert!(out.join("runs.csv").exists());
+    assert!(!dir.join("records.json").exists());
+    for (w, says) in [
+        ("125:110", "must be below"),
+        ("110", "expected T0:T1"),
+        ("x:3", "not a finite time"),
+    ] {
+        let (code, o, e) = saltus(&["analyze", d, "--window", w, "--no-figures"]);
+        assert_ne!(code, 0, "{o}{e}");
+        assert!(e.contains("--window") && e.contains(says), "{w}: {e}");
+    }
+    let (code, _, e) = saltus(&["analyze", d, "--window", "1:2", "--no-figures"]);
+    assert_ne!(code, 0);
+    assert!(e.contains("no run has 16 or more samples"), "{e}");
+    let recs = out.join("records.json");
+    let (code, _, e) = saltus(&["analyze", recs.to_str().unwrap(), "--window", "110:125.5"]);
+    assert_ne!(code, 0);
+    assert!(e.contains("needs a campaign directory"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

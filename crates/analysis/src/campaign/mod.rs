@@ -201,6 +201,87 @@ pub struct RunRecord {
     /// Wall-clock time of the run (`time.wall`, s).
     #[serde(default)]
     pub wall: Option<f64>,
+    /// The window [t0, t1] of simulated time (√(d/g̃)) that `q`, `tau_g0`, `m0`,
+    /// `q_last_quarter`, `ceased_reported`, `t_stationary` and `averaged_kept` were averaged
+    /// over by [`RunRecord::rewindow`] (`saltus analyze --window`), instead of the run's own
+    /// window; `None`: the run's own. The other fields stay the run's own.
+    #[serde(default)]
+    pub window: Option<[f64; 2]>,
+}
+
+/// The sampled series of a run's averaging window, as its `timeseries.csv` holds them:
+/// time t (√(d/g̃)), Q (ρp d √(g̃d)), τ_g(0) (ρp g̃ d) and M0 (ρp d) per sample.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TimeSeries {
+    /// Sample times (√(d/g̃)), ascending.
+    pub t: Vec<f64>,
+    /// Q (ρp d √(g̃d)).
+    pub q: Vec<f64>,
+    /// τ_g(0) (ρp g̃ d).
+    pub tau_g0: Vec<f64>,
+    /// M0 (ρp d).
+    pub m0: Vec<f64>,
+}
+
+/// Fewest samples in a window for [`RunRecord::rewindow`]: blocking
+/// ([`crate::stats::batch_means_converged`]) needs at least two levels of 8 blocks.
+pub const WINDOW_MIN_SAMPLES: usize = 16;
+
+impl TimeSeries {
+    /// Parses a run's `timeseries.csv`: a header whose columns start `t [`, `Q [`, then
+    /// `tau_g0 [` and `M0 [` (found by name), and one sample per line.
+    pub fn parse(text: &str) -> Result<Self, AnalysisError> {
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines
+            .next()
+            .ok_or(AnalysisError::Csv {
+                line: 1,
+                reason: "empty file: expected the header of timeseries.csv".into(),
+            })?
+            .split(',')
+            .collect();
+        let col = |name: &str| {
+            header
+                .iter()
+                .position(|h| h.starts_with(name))
+                .ok_or_else(|| AnalysisError::Csv {
+                    line: 1,
+                    reason: format!(
+                        "no column starting {name:?} in the header {header:?} (timeseries.csv \
+                         has t, Q, Q+, tau_g0, M0)"
+                    ),
+                })
+        };
+        let cols = [col("t [")?, col("Q [")?, col("tau_g0 [")?, col("M0 [")?];
+        let mut s = Self::default();
+        for (k, l) in lines.enumerate() {
+            if l.trim().is_empty() {
+                continue;
+            }
+            let f: Vec<&str> = l.split(',').collect();
+            let mut v = [0.0; 4];
+            for (x, &c) in v.iter_mut().zip(&cols) {
+                *x = f
+                    .get(c)
+                    .and_then(|x| x.trim().parse::<f64>().ok())
+                    .ok_or_else(|| AnalysisError::Csv {
+                        line: k as u64 + 2,
+                        reason: format!("column {} of {l:?} is not a number", c + 1),
+                    })?;
+            }
+            if s.t.last().is_some_and(|&t| v[0] <= t) {
+                return Err(AnalysisError::Csv {
+                    line: k as u64 + 2,
+                    reason: format!("time {} does not follow {}", v[0], s.t[s.t.len() - 1]),
+                });
+            }
+            s.t.push(v[0]);
+            s.q.push(v[1]);
+            s.tau_g0.push(v[2]);
+            s.m0.push(v[3]);
+        }
+        Ok(s)
+    }
 }
 
 fn num(v: &Value, path: &[&str]) -> Option<f64> {
@@ -300,7 +381,57 @@ impl RunRecord {
             t_stationary: num(v, &["equilibration", "t_stationary", "value"]),
             averaged_kept: num(v, &["equilibration", "averaged_kept", "value"]),
             wall: num(v, &["time", "wall", "value"]),
+            window: None,
         })
+    }
+
+    /// Re-averages Q, τ_g(0) and M0 over the samples of `series` with t0 ≤ t ≤ t1 (√(d/g̃)),
+    /// with the batch-means error by blocking ([`crate::stats::batch_means_converged`]), for
+    /// comparing runs over one common window (`saltus analyze --window`). Also from the
+    /// window: `q_last_quarter` (the mean Q of its last [`CEASED_TAIL`]),
+    /// `ceased_reported` ([`transport_ceased`]), `t_stationary` and `averaged_kept` (its
+    /// first sample and its span); `stationary` becomes `None` (not assessed). Errors when
+    /// the window is not finite and ordered or holds fewer than [`WINDOW_MIN_SAMPLES`]
+    /// samples.
+    pub fn rewindow(&mut self, series: &TimeSeries, t0: f64, t1: f64) -> Result<(), AnalysisError> {
+        if !(t0.is_finite() && t1.is_finite() && t0 < t1) {
+            return Err(AnalysisError::Invalid {
+                field: "window",
+                value: t1 - t0,
+                allowed: "a window t0:t1 of finite times with t0 < t1",
+            });
+        }
+        let inside: Vec<usize> = (0..series.t.len())
+            .filter(|&k| series.t[k] >= t0 && series.t[k] <= t1)
+            .collect();
+        if inside.len() < WINDOW_MIN_SAMPLES {
+            return Err(AnalysisError::Invalid {
+                field: "window (samples inside it)",
+                value: inside.len() as f64,
+                allowed: "at least 16 samples of timeseries.csv inside the window",
+            });
+        }
+        let pick = |x: &[f64]| inside.iter().map(|&k| x[k]).collect::<Vec<f64>>();
+        let (q, tg, m0) = (pick(&series.q), pick(&series.tau_g0), pick(&series.m0));
+        let ve = |x: &[f64]| {
+            crate::stats::batch_means_converged(x).map(|(value, error)| ValueErr {
+                value,
+                error: Some(error),
+            })
+        };
+        let (first, last) = (series.t[inside[0]], series.t[inside[inside.len() - 1]]);
+        let n = q.len();
+        let tail = ((n as f64 * CEASED_TAIL).round() as usize).max(1);
+        self.q = ve(&q);
+        self.tau_g0 = ve(&tg);
+        self.m0 = Some(m0.iter().sum::<f64>() / n as f64);
+        self.q_last_quarter = Some(q[n - tail..].iter().sum::<f64>() / tail as f64);
+        self.ceased_reported = transport_ceased(&q);
+        self.stationary = None;
+        self.t_stationary = Some(first);
+        self.averaged_kept = Some(last - first);
+        self.window = Some([t0, t1]);
+        Ok(())
     }
 
     /// The condition this run belongs to.
