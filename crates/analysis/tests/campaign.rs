@@ -343,6 +343,13 @@ fn a_window_reports_cessation_and_refuses_bad_windows() {
     // 15 samples: t = 100 ... 107
     let e = rec.rewindow(&series, 100.0, 107.0).unwrap_err().to_string();
     assert!(e.contains("= 15") && e.contains("at least 16"), "{e}");
+    // a non-finite sample inside the window is an error, not a NaN mean
+    let mut holed = series.clone();
+    holed.q[30] = f64::NAN;
+    let e = rec.rewindow(&holed, 100.0, 139.0).unwrap_err().to_string();
+    assert!(e.contains("NaN") && e.contains("finite Q"), "{e}");
+    // ... and outside it does not matter
+    rec.rewindow(&holed, 116.0, 139.0).unwrap();
 }
 
 /// Malformed series are refused with the line and what is wrong.

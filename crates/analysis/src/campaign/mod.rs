@@ -413,6 +413,17 @@ impl RunRecord {
         }
         let pick = |x: &[f64]| inside.iter().map(|&k| x[k]).collect::<Vec<f64>>();
         let (q, tg, m0) = (pick(&series.q), pick(&series.tau_g0), pick(&series.m0));
+        if let Some(&bad) = [&q, &tg, &m0]
+            .iter()
+            .flat_map(|x| x.iter())
+            .find(|x| !x.is_finite())
+        {
+            return Err(AnalysisError::Invalid {
+                field: "timeseries.csv value inside the window",
+                value: bad,
+                allowed: "finite Q, tau_g0 and M0 at every sample of the window",
+            });
+        }
         let ve = |x: &[f64]| {
             crate::stats::batch_means_converged(x).map(|(value, error)| ValueErr {
                 value,
