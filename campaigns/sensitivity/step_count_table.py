@@ -1,18 +1,19 @@
 #!/usr/bin/env python3
 """Tabulates the step-count study (paper_scale_k.campaign.ron; docs/sensitivity.md).
 
-    python3 campaigns/sensitivity/step_count_table.py DIR [--from T0] [--to T1] [--bin W]
+    saltus analyze DIR --window T0:T1 --no-figures
+    python3 campaigns/sensitivity/step_count_table.py DIR --from T0 --to T1 [--bin W]
 
-DIR is the campaign directory (it holds runs/<id>/). For every run with a summary.json, Q is
-averaged over the window [T0, T1] of simulated time (give --to for a window common to all
-runs; without it each run's window ends at its own end), from its
-timeseries.csv, with the batch-means error by blocking (Flyvbjerg & Petersen 1989, as
-saltus_analysis::stats::batch_means_converged). The run's own estimate (from its detected
-start of stationarity to its end) is printed beside it. Per stiffness: the mean of the
-runs' window means and the spread of the seeds over sqrt(n); then Q(t) in bins of W of
-simulated time from the earliest start of averaging, per seed (seeds in ascending order;
-a bin a run does not cover in full, at its start or its end, is left out for it). Units: Q in rho_p d sqrt(g~ d),
-times in sqrt(d/g~), lengths in d, wall in s. Standard library only.
+DIR is the campaign directory (it holds runs/<id>/). Q over the common window [T0, T1] of
+simulated time, with its batch-means error by blocking, is what `saltus analyze --window`
+wrote for each run (DIR/analysis-window-T0-T1/records.json, or --records FILE): the
+averaging is saltus_analysis's, not this script's. The run's own estimate (from its
+detected start of stationarity to its end) and its diagnostics are printed beside it, from
+its summary.json. Per stiffness: the mean of the runs' window means and the spread of the
+seeds over sqrt(n); then Q(t) in bins of W of simulated time from the earliest start of
+averaging, per seed (seeds in ascending order; a bin a run does not cover in full, at its
+start or its end, is left out for it), from its timeseries.csv. Units: Q in
+rho_p d sqrt(g~ d), times in sqrt(d/g~), lengths in d, wall in s. Standard library only.
 """
 
 import argparse
@@ -23,26 +24,6 @@ import os
 import sys
 
 
-def blocking_error(xs):
-    """Mean and error as batch_means_converged: the first plateau of the blocked estimates."""
-    n = len(xs)
-    if n < 16:
-        raise ValueError(f"only {n} samples in the window (need >= 16)")
-    mean = sum(xs) / n
-    data = list(xs)
-    est = []
-    while len(data) >= 8:
-        m = len(data)
-        var = sum((x - mean) ** 2 for x in data) / (m - 1)
-        err = math.sqrt(var / m)
-        est.append((err, err / math.sqrt(2.0 * (m - 1))))
-        data = [0.5 * (data[2 * i] + data[2 * i + 1]) for i in range(m // 2)]
-    for (e0, u0), (e1, _) in zip(est, est[1:]):
-        if e0 > 0 and e0 - u0 <= e1 <= e0 + u0:
-            return mean, max(e0, e1)
-    return mean, max(e for e, _ in est)
-
-
 def value(x):
     """The number of a summary entry ({"value": v, ...}, {"value": v, "error": e} or v)."""
     if isinstance(x, dict):
@@ -50,9 +31,18 @@ def value(x):
     return x
 
 
-def run_row(rundir, t0, t1):
+def rust_float(x):
+    """x as Rust's `{}` prints an f64 (185.0 -> "185", 125.5 -> "125.5")."""
+    r = repr(float(x))
+    return r[:-2] if r.endswith(".0") else r
+
+
+def run_row(rundir, t0, t1, windowed):
     with open(os.path.join(rundir, "summary.json")) as f:
         s = json.load(f)
+    rec = windowed.get(os.path.basename(rundir))
+    if rec is None or not rec.get("q"):
+        raise ValueError("not in the window's records (saltus analyze left it out)")
     ts, qs, series = [], [], []
     with open(os.path.join(rundir, "timeseries.csv")) as f:
         rows = csv.reader(f)
@@ -62,10 +52,10 @@ def run_row(rundir, t0, t1):
         for r in rows:
             t = float(r[0])
             series.append((t, float(r[1])))
-            if t >= t0 and (t1 is None or t <= t1):
+            if t0 <= t <= t1:
                 ts.append(t)
                 qs.append(float(r[1]))
-    q, e = blocking_error(qs)
+    q, e = rec["q"]["value"], rec["q"]["error"]
     res = s.get("results") or {}
     qrun = res.get("Q") or {}
     eq = s.get("equilibration") or {}
@@ -111,18 +101,35 @@ def main():
     ap.add_argument("dir")
     ap.add_argument("--from", dest="t0", type=float, default=185.0,
                     help="window start, sqrt(d/g~) (default 185)")
-    ap.add_argument("--to", dest="t1", type=float, default=None,
-                    help="window end, sqrt(d/g~) (default: each run's end)")
+    ap.add_argument("--to", dest="t1", type=float, required=True,
+                    help="window end, sqrt(d/g~)")
+    ap.add_argument("--records", default=None,
+                    help="records.json of `saltus analyze DIR --window T0:T1` "
+                         "(default DIR/analysis-window-T0-T1/records.json)")
     ap.add_argument("--bin", type=float, default=25.0,
                     help="bin width of the Q(t) table, sqrt(d/g~) (default 25)")
     a = ap.parse_args()
     if not a.bin > 0:
         sys.exit(f"error: --bin {a.bin}: must be > 0 (sqrt(d/g~))")
-    if a.t1 is not None and not a.t1 > a.t0:
+    if not a.t1 > a.t0:
         sys.exit(f"error: --to {a.t1} must be above --from {a.t0} (sqrt(d/g~))")
     runs = os.path.join(a.dir, "runs")
     if not os.path.isdir(runs):
         sys.exit(f"error: {runs} is not a directory (DIR must be a campaign directory)")
+    window = f"{rust_float(a.t0)}:{rust_float(a.t1)}"
+    records = a.records or os.path.join(
+        a.dir, f"analysis-window-{rust_float(a.t0)}-{rust_float(a.t1)}", "records.json")
+    try:
+        with open(records) as f:
+            recs = json.load(f)["records"]
+    except (OSError, KeyError, json.JSONDecodeError) as e:
+        sys.exit(f"error: {records}: {e}; first run `saltus analyze {a.dir} "
+                 f"--window {window} --no-figures`")
+    windowed = {r["id"]: r for r in recs}
+    for r in recs:
+        if r.get("window") != [a.t0, a.t1]:
+            sys.exit(f"error: {records}: run {r['id']} was averaged over "
+                     f"{r.get('window')}, not [{a.t0}, {a.t1}]")
     rows = []
     for name in sorted(os.listdir(runs)):
         d = os.path.join(runs, name)
@@ -130,7 +137,7 @@ def main():
             print(f"# {name}: no summary.json yet, left out", file=sys.stderr)
             continue
         try:
-            rows.append(run_row(d, a.t0, a.t1))
+            rows.append(run_row(d, a.t0, a.t1, windowed))
         except (ValueError, OSError, KeyError, json.JSONDecodeError) as e:
             print(f"# {name}: {e}, left out", file=sys.stderr)
     print("| k (m g~/d) | seed | dt | t_end | wall (s) | window [t0, t1] (samples) "
