@@ -1,13 +1,15 @@
 #!/usr/bin/env python3
 """Tabulates the step-count study (paper_scale_k.campaign.ron; docs/sensitivity.md).
 
-    saltus analyze DIR --window T0:T1 --no-figures
-    python3 campaigns/sensitivity/step_count_table.py DIR --from T0 --to T1 [--bin W]
+    saltus analyze DIR --window T0:T1 [--from-start] --no-figures
+    python3 campaigns/sensitivity/step_count_table.py DIR --from T0 --to T1 [--from-start] [--bin W]
 
 DIR is the campaign directory (it holds runs/<id>/). Q over the common window [T0, T1] of
-simulated time, with its batch-means error by blocking, is what `saltus analyze --window`
-wrote for each run (DIR/analysis-window-T0-T1/records.json, or --records FILE): the
-averaging is saltus_analysis's, not this script's. The run's own estimate (from its
+simulated time (with --from-start: counted from each run's start of averaging), with its
+batch-means error by blocking, is what `saltus analyze --window` wrote for each run
+(DIR/analysis-window-[from-start-]T0-T1/records.json, or --records FILE): the averaging is
+saltus_analysis's, not this script's; the script checks that the record averaged the
+samples its timeseries.csv holds in the window. The run's own estimate (from its
 detected start of stationarity to its end) and its diagnostics are printed beside it, from
 its summary.json. Per stiffness: the mean of the runs' window means and the spread of the
 seeds over sqrt(n); then Q(t) in bins of W of simulated time from the earliest start of
@@ -18,6 +20,7 @@ rho_p d sqrt(g~ d), times in sqrt(d/g~), lengths in d, wall in s. Standard libra
 
 import argparse
 import csv
+import decimal
 import json
 import math
 import os
@@ -32,12 +35,15 @@ def value(x):
 
 
 def rust_float(x):
-    """x as Rust's `{}` prints an f64 (185.0 -> "185", 125.5 -> "125.5")."""
-    r = repr(float(x))
-    return r[:-2] if r.endswith(".0") else r
+    """x as Rust's `{}` prints an f64: the shortest round-trip digits, never an exponent
+    (185.0 -> "185", 125.5 -> "125.5", 1e-05 -> "0.00001")."""
+    r = format(decimal.Decimal(repr(float(x))), "f")
+    if "." in r:
+        r = r.rstrip("0").rstrip(".")
+    return r
 
 
-def run_row(rundir, t0, t1, windowed):
+def run_row(rundir, t0, t1, windowed, from_start):
     with open(os.path.join(rundir, "summary.json")) as f:
         s = json.load(f)
     rec = windowed.get(os.path.basename(rundir))
@@ -52,9 +58,21 @@ def run_row(rundir, t0, t1, windowed):
         for r in rows:
             t = float(r[0])
             series.append((t, float(r[1])))
-            if t0 <= t <= t1:
-                ts.append(t)
-                qs.append(float(r[1]))
+    origin = series[0][0] if (from_start and series) else 0.0
+    for t, q in series:
+        if t0 <= t - origin <= t1:
+            ts.append(t)
+            qs.append(q)
+    if not ts:
+        raise ValueError(f"no sample of timeseries.csv in the window {t0}:{t1}")
+    # the record must have averaged exactly these samples (a records file made while the
+    # run was still going would not have)
+    if (abs(rec.get("t_stationary", math.nan) - ts[0]) > 1e-9
+            or abs(rec.get("averaged_kept", math.nan) - (ts[-1] - ts[0])) > 1e-9):
+        raise ValueError(
+            f"its record averaged from t = {rec.get('t_stationary')} over "
+            f"{rec.get('averaged_kept')}, its timeseries.csv now gives t = {ts[0]}-{ts[-1]} "
+            f"in the window: records.json is stale, run saltus analyze --window again")
     q, e = rec["q"]["value"], rec["q"]["error"]
     res = s.get("results") or {}
     qrun = res.get("Q") or {}
@@ -103,6 +121,9 @@ def main():
                     help="window start, sqrt(d/g~) (default 185)")
     ap.add_argument("--to", dest="t1", type=float, required=True,
                     help="window end, sqrt(d/g~)")
+    ap.add_argument("--from-start", action="store_true",
+                    help="the window counts from each run's start of averaging, as "
+                         "`saltus analyze --window T0:T1 --from-start`")
     ap.add_argument("--records", default=None,
                     help="records.json of `saltus analyze DIR --window T0:T1` "
                          "(default DIR/analysis-window-T0-T1/records.json)")
@@ -117,19 +138,22 @@ def main():
     if not os.path.isdir(runs):
         sys.exit(f"error: {runs} is not a directory (DIR must be a campaign directory)")
     window = f"{rust_float(a.t0)}:{rust_float(a.t1)}"
+    flag = " --from-start" if a.from_start else ""
+    sub = "from-start-" if a.from_start else ""
     records = a.records or os.path.join(
-        a.dir, f"analysis-window-{rust_float(a.t0)}-{rust_float(a.t1)}", "records.json")
+        a.dir, f"analysis-window-{sub}{rust_float(a.t0)}-{rust_float(a.t1)}", "records.json")
     try:
         with open(records) as f:
             recs = json.load(f)["records"]
     except (OSError, KeyError, json.JSONDecodeError) as e:
         sys.exit(f"error: {records}: {e}; first run `saltus analyze {a.dir} "
-                 f"--window {window} --no-figures`")
+                 f"--window {window}{flag} --no-figures`")
     windowed = {r["id"]: r for r in recs}
     for r in recs:
-        if r.get("window") != [a.t0, a.t1]:
-            sys.exit(f"error: {records}: run {r['id']} was averaged over "
-                     f"{r.get('window')}, not [{a.t0}, {a.t1}]")
+        w = r.get("window") or {}
+        if (w.get("t0"), w.get("t1"), w.get("from_start")) != (a.t0, a.t1, a.from_start):
+            sys.exit(f"error: {records}: run {r['id']} was averaged over {w or None}, "
+                     f"not the window {window}{flag}")
     rows = []
     for name in sorted(os.listdir(runs)):
         d = os.path.join(runs, name)
@@ -137,7 +161,7 @@ def main():
             print(f"# {name}: no summary.json yet, left out", file=sys.stderr)
             continue
         try:
-            rows.append(run_row(d, a.t0, a.t1, windowed))
+            rows.append(run_row(d, a.t0, a.t1, windowed, a.from_start))
         except (ValueError, OSError, KeyError, json.JSONDecodeError) as e:
             print(f"# {name}: {e}, left out", file=sys.stderr)
     print("| k (m g~/d) | seed | dt | t_end | wall (s) | window [t0, t1] (samples) "

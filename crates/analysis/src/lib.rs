@@ -60,6 +60,9 @@ pub enum AnalysisError {
         /// What is wrong.
         reason: String,
     },
+    /// A common averaging window that cannot be applied to a run (`RunRecord::rewindow`).
+    #[error("window: {0}")]
+    Window(String),
     /// Plotting failed.
     #[error("plot failed: {0}")]
     Plot(String),

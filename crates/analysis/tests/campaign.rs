@@ -1,7 +1,7 @@
 //! Campaign analysis on synthetic records with known thresholds: eq. (taug) with slope 1,
 //! the free-slope diagnostic, the Q(Θ) extrapolation, ceased runs, disagreement, regime.
 
-use saltus_analysis::campaign::{DragInfo, RunRecord, TimeSeries, ValueErr, analyze};
+use saltus_analysis::campaign::{DragInfo, RunRecord, TimeSeries, ValueErr, Window, analyze};
 use saltus_analysis::laws::f_s;
 use serde_json::json;
 
@@ -306,7 +306,7 @@ fn a_window_averages_exactly_its_samples() {
     assert_eq!(series.t.len(), 200);
     let mut rec = runs(2000.0, 10.0, 0.01, 1e-4, 5.0).remove(0);
     rec.stationary = Some(true);
-    rec.rewindow(&series, 110.0, 125.5).unwrap();
+    rec.rewindow(&series, 110.0, 125.5, false).unwrap();
     let q = rec.q.unwrap();
     assert_eq!(q.value, 17.75);
     assert_eq!(rec.m0, Some(35.5));
@@ -316,40 +316,79 @@ fn a_window_averages_exactly_its_samples() {
     let inside: Vec<f64> = (0..32).map(|k| 10.0 + 0.5 * k as f64).collect();
     let (_, e) = saltus_analysis::stats::batch_means_converged(&inside).unwrap();
     assert_eq!(q.error, Some(e));
-    assert_eq!(rec.window, Some([110.0, 125.5]));
+    assert_eq!(
+        rec.window,
+        Some(Window {
+            t0: 110.0,
+            t1: 125.5,
+            origin: 0.0,
+            from_start: false
+        })
+    );
     assert_eq!(rec.t_stationary, Some(110.0));
     assert_eq!(rec.averaged_kept, Some(15.5));
-    // not assessed over the new window
-    assert_eq!(rec.stationary, None);
+    // the runs' own stationarity test over the window's samples: a ramp drifts
+    assert_eq!(rec.stationary, Some(false));
     // the last 20 % of 32 samples (6.4, rounded to 6): Q = 23, 23.5, ..., 25.5, mean 24.25
     assert_eq!(rec.q_last_quarter, Some(24.25));
     assert_eq!(rec.ceased_reported, Some(false));
+    // counted from the run's start of averaging (its first sample, t = 100): the same samples
+    let mut from_start = runs(2000.0, 10.0, 0.01, 1e-4, 5.0).remove(0);
+    from_start.rewindow(&series, 10.0, 25.5, true).unwrap();
+    assert_eq!(from_start.q, rec.q);
+    assert_eq!(from_start.window.unwrap().origin, 100.0);
+    // a series that does not cover the whole window is refused, at either end
+    let short = TimeSeries::parse(&timeseries_csv(25, |t| t - 100.0)).unwrap(); // t <= 112
+    for (t0, t1) in [(110.0, 125.5), (90.0, 111.0)] {
+        let e = rec.rewindow(&short, t0, t1, false).unwrap_err().to_string();
+        assert!(
+            e.contains("covers t = 100-112, not the whole window"),
+            "{e}"
+        );
+    }
+    // ... while a window within one sampling interval of its ends is covered
+    rec.rewindow(&short, 99.6, 112.4, false).unwrap();
 }
 
 /// A window whose tail has no transport is flagged as ceased by the one definition
-/// (`transport_ceased`), and the run then leaves the fits; bad windows are refused with
-/// the field named.
+/// (`transport_ceased`), which keeps a run out of the fits
+/// (`ceased_runs_are_kept_out_of_the_fit`); bad windows are refused, saying what is wrong.
 #[test]
 fn a_window_reports_cessation_and_refuses_bad_windows() {
     let series =
         TimeSeries::parse(&timeseries_csv(100, |t| if t < 130.0 { 1.0 } else { 0.0 })).unwrap();
     let mut rec = runs(2000.0, 10.0, 0.01, 1e-4, 5.0).remove(0);
-    rec.rewindow(&series, 100.0, 139.0).unwrap();
+    rec.rewindow(&series, 100.0, 139.0, false).unwrap();
     assert_eq!(rec.ceased_reported, Some(true));
     for (t0, t1) in [(120.0, 110.0), (110.0, f64::NAN), (140.0, 140.0)] {
-        let e = rec.rewindow(&series, t0, t1).unwrap_err().to_string();
+        let e = rec
+            .rewindow(&series, t0, t1, false)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("window") && e.contains("t0 < t1"), "{e}");
     }
     // 15 samples: t = 100 ... 107
-    let e = rec.rewindow(&series, 100.0, 107.0).unwrap_err().to_string();
+    let e = rec
+        .rewindow(&series, 100.0, 107.0, false)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("= 15") && e.contains("at least 16"), "{e}");
+    // 16 are enough
+    rec.rewindow(&series, 100.0, 107.5, false).unwrap();
+    assert_eq!(rec.averaged_kept, Some(7.5));
     // a non-finite sample inside the window is an error, not a NaN mean
     let mut holed = series.clone();
     holed.q[30] = f64::NAN;
-    let e = rec.rewindow(&holed, 100.0, 139.0).unwrap_err().to_string();
-    assert!(e.contains("NaN") && e.contains("finite Q"), "{e}");
+    let e = rec
+        .rewindow(&holed, 100.0, 139.0, false)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("line 32") && e.contains("Q = NaN at t = 115") && e.contains("must be finite"),
+        "{e}"
+    );
     // ... and outside it does not matter
-    rec.rewindow(&holed, 116.0, 139.0).unwrap();
+    rec.rewindow(&holed, 116.0, 139.0, false).unwrap();
 }
 
 /// Malformed series are refused with the line and what is wrong.
@@ -368,4 +407,33 @@ fn malformed_timeseries_are_refused_with_the_line() {
     let back = good.replacen("101,", "100.5,", 1);
     let e = TimeSeries::parse(&back).unwrap_err().to_string();
     assert!(e.contains("line 4") && e.contains("does not follow"), "{e}");
+}
+
+/// A run stopped after the window (`saltus run --until`, status "interrupted") is used in
+/// the fits once it is re-averaged over a window it covers, and not before; an unstable run
+/// never is.
+#[test]
+fn windowed_runs_stopped_after_the_window_enter_the_fits() {
+    let used =
+        |recs: &[RunRecord]| -> Vec<bool> { analyze(recs).runs.iter().map(|r| r.used).collect() };
+    let mut recs = runs(2000.0, 10.0, 0.0036, 1e-4, 5.0);
+    assert_eq!(used(&recs), vec![true; 5]);
+    recs[2].status = "interrupted".into();
+    recs[3].status = "unstable".into();
+    assert_eq!(used(&recs), vec![true, true, false, false, true]);
+    // a stationary series around each run's own Q and tau_g(0) (pseudo-noise of 1 %)
+    for r in recs.iter_mut().skip(2).take(2) {
+        let (q, tg) = (r.q.unwrap().value, r.tau_g0.unwrap().value);
+        let mut text = String::from(
+            "t [sqrt(d/g~)],Q [rho_p d sqrt(g~ d)],Q+ [rho_p nu],tau_g0 [rho_p g~ d],M0 [rho_p d]\n",
+        );
+        for k in 0..400 {
+            let e = 1.0 + 0.01 * noise(k);
+            text += &format!("{},{},0,{},1\n", 100.0 + 0.5 * k as f64, q * e, tg * e);
+        }
+        let series = TimeSeries::parse(&text).unwrap();
+        r.rewindow(&series, 120.0, 280.0, false).unwrap();
+        assert_eq!(r.stationary, Some(true), "{r:?}");
+    }
+    assert_eq!(used(&recs), vec![true, true, true, false, true]);
 }

@@ -23,11 +23,18 @@ pub struct AnalyzeArgs {
     pub no_figures: bool,
     /// Re-average every run's Q, tau_g0 and M0 over one common window T0:T1 of simulated
     /// time (sqrt(d/g~)), from its timeseries.csv, with blocking errors, instead of each
-    /// run's own window (hop height, z_bar, tau_f(z_s) stay the run's own). Needs a campaign
-    /// directory; a run with fewer than 16 samples in the window is left out. Default
-    /// output: DIR/analysis-window-T0-T1, records in it (DIR/records.json is not touched).
+    /// run's own window; stationarity and cessation are tested over the window (hop height,
+    /// z_bar, tau_f(z_s), the momentum balance and the status stay the run's own). Needs a
+    /// campaign directory; a run whose series does not cover the window, or has fewer than
+    /// 16 samples in it, is left out. Default output: DIR/analysis-window-T0-T1, records in
+    /// it (DIR/records.json is not touched).
     #[arg(long, value_name = "T0:T1", value_parser = parse_window)]
     pub window: Option<(f64, f64)>,
+    /// With --window: T0 and T1 count from each run's start of averaging (its first sample),
+    /// so that runs whose beds settled at different times are compared at the same age of
+    /// the flow. Default output: DIR/analysis-window-from-start-T0-T1.
+    #[arg(long, requires = "window")]
+    pub from_start: bool,
 }
 
 /// Parses `--window T0:T1` (two finite times, T0 < T1).
@@ -52,7 +59,12 @@ fn parse_window(s: &str) -> Result<(f64, f64), String> {
 /// Re-averages the records of campaign `dir` over `window` from each run's timeseries.csv
 /// (`RunRecord::rewindow`); runs it cannot re-average are left out, each with a line saying
 /// why.
-fn rewindow_all(dir: &Path, records: Vec<RunRecord>, (t0, t1): (f64, f64)) -> Vec<RunRecord> {
+fn rewindow_all(
+    dir: &Path,
+    records: Vec<RunRecord>,
+    (t0, t1): (f64, f64),
+    from_start: bool,
+) -> Vec<RunRecord> {
     let mut kept = Vec::with_capacity(records.len());
     for mut rec in records {
         let p = dir.join("runs").join(&rec.id).join("timeseries.csv");
@@ -65,8 +77,15 @@ fn rewindow_all(dir: &Path, records: Vec<RunRecord>, (t0, t1): (f64, f64)) -> Ve
                     .first()
                     .zip(series.t.last())
                     .map_or("no samples".to_string(), |(a, b)| format!("t = {a}-{b}"));
-                rec.rewindow(&series, t0, t1)
-                    .map_err(|e| format!("{e} (its series covers {span})"))
+                rec.rewindow(&series, t0, t1, from_start).map_err(|e| {
+                    let e = e.to_string();
+                    // (the coverage error names the span itself)
+                    if e.contains("covers t =") {
+                        e
+                    } else {
+                        format!("{e} (its series covers {span})")
+                    }
+                })
             });
         match res {
             Ok(()) => kept.push(rec),
@@ -152,7 +171,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         if missing > 0 {
             eprintln!("{missing} run(s) have no summary.json yet (pending): left out");
         }
-        let records = rewindow_all(&args.input, records, w);
+        let records = rewindow_all(&args.input, records, w, args.from_start);
         if records.is_empty() {
             bail!(
                 "no run has 16 or more samples in the window {}:{}: nothing to analyse",
@@ -160,19 +179,25 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
                 w.1
             );
         }
-        let out = args
-            .out
-            .clone()
-            .unwrap_or_else(|| args.input.join(format!("analysis-window-{}-{}", w.0, w.1)));
+        let out = args.out.clone().unwrap_or_else(|| {
+            let from = if args.from_start { "from-start-" } else { "" };
+            args.input
+                .join(format!("analysis-window-{from}{}-{}", w.0, w.1))
+        });
         std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
         let file = out.join("records.json");
         let text = serde_json::to_string_pretty(&Records::new(records.clone()))? + "\n";
         saltus_dem_core::io::write_atomic(&file, text.as_bytes())?;
         eprintln!(
-            "Q, tau_g0 and M0 of {} runs re-averaged over t = {}-{} sqrt(d/g~); records in {}",
+            "Q, tau_g0 and M0 of {} runs re-averaged over t = {}-{} sqrt(d/g~){}; records in {}",
             records.len(),
             w.0,
             w.1,
+            if args.from_start {
+                " after each run's start of averaging"
+            } else {
+                ""
+            },
             file.display()
         );
         (records, out)

@@ -100,8 +100,9 @@ fn the_committed_tables_hold_the_generating_thresholds() {
 
 /// `saltus analyze DIR --window T0:T1` re-averages each run's Q over the common window from
 /// its timeseries.csv: run `a` (Q = t − 100 at t = 100, 100.5, ...) averages the 32 samples
-/// Q = 10 ... 25.5 of the window 110:125.5 to 17.75 exactly; run `b`, whose series ends at
-/// t = 112, is left out with a message naming it; the records go to the window's own
+/// Q = 10 ... 25.5 of the window 110:125.5 to 17.75 exactly (and of 10:25.5 counted from
+/// its start of averaging); run `b`, whose series ends at t = 112, is left out with a
+/// message naming it; the records go to the window's own
 /// directory and DIR/records.json is not written. Bad windows and a records file are refused.
 #[test]
 fn analyze_re_averages_runs_over_a_common_window() {
@@ -129,7 +130,10 @@ fn analyze_re_averages_runs_over_a_common_window() {
     let (code, o, e) = saltus(&["analyze", d, "--window", "110:125.5", "--no-figures"]);
     assert_eq!(code, 0, "{o}{e}");
     assert!(e.contains("runs/b/timeseries.csv: left out"), "{e}");
-    assert!(e.contains("t = 100-112"), "{e}");
+    assert!(
+        e.contains("covers t = 100-112, not the whole window"),
+        "{e}"
+    );
     let out = dir.join("analysis-window-110-125.5");
     let rec: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("records.json")).unwrap()).unwrap();
@@ -137,7 +141,10 @@ fn analyze_re_averages_runs_over_a_common_window() {
     assert_eq!(runs.len(), 1, "{rec}");
     assert_eq!(runs[0]["id"], "a");
     assert_eq!(runs[0]["q"]["value"].as_f64(), Some(17.75));
-    assert_eq!(runs[0]["window"], serde_json::json!([110.0, 125.5]));
+    assert_eq!(
+        runs[0]["window"],
+        serde_json::json!({"t0": 110.0, "t1": 125.5, "origin": 0.0, "from_start": false})
+    );
     assert!(out.join("runs.csv").exists());
     assert!(!dir.join("records.json").exists());
     for (w, says) in [
@@ -152,6 +159,24 @@ fn analyze_re_averages_runs_over_a_common_window() {
     let (code, _, e) = saltus(&["analyze", d, "--window", "1:2", "--no-figures"]);
     assert_ne!(code, 0);
     assert!(e.contains("no run has 16 or more samples"), "{e}");
+    // counted from each run's start of averaging (t = 100 here): the same samples, its own
+    // directory
+    let (code, o, e) = saltus(&[
+        "analyze",
+        d,
+        "--window",
+        "10:25.5",
+        "--from-start",
+        "--no-figures",
+    ]);
+    assert_eq!(code, 0, "{o}{e}");
+    let rel: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("analysis-window-from-start-10-25.5/records.json"))
+            .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(rel["records"][0]["q"]["value"].as_f64(), Some(17.75));
+    assert_eq!(rel["records"][0]["window"]["origin"].as_f64(), Some(100.0));
     let recs = out.join("records.json");
     let (code, _, e) = saltus(&["analyze", recs.to_str().unwrap(), "--window", "110:125.5"]);
     assert_ne!(code, 0);

@@ -201,12 +201,27 @@ pub struct RunRecord {
     /// Wall-clock time of the run (`time.wall`, s).
     #[serde(default)]
     pub wall: Option<f64>,
-    /// The window [t0, t1] of simulated time (√(d/g̃)) that `q`, `tau_g0`, `m0`,
-    /// `q_last_quarter`, `ceased_reported`, `t_stationary` and `averaged_kept` were averaged
-    /// over by [`RunRecord::rewindow`] (`saltus analyze --window`), instead of the run's own
-    /// window; `None`: the run's own. The other fields stay the run's own.
-    #[serde(default)]
-    pub window: Option<[f64; 2]>,
+    /// The window that `q`, `tau_g0`, `m0`, `q_last_quarter`, `ceased_reported`,
+    /// `stationary`, `t_stationary` and `averaged_kept` were averaged over by
+    /// [`RunRecord::rewindow`] (`saltus analyze --window`), instead of the run's own window;
+    /// `None` (and absent from the JSON): the run's own. The other fields (hop height, z̄,
+    /// τ_f(z_s), the momentum balance, the status) stay the run's own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window: Option<Window>,
+}
+
+/// A common averaging window of [`RunRecord::rewindow`]: t0 ≤ t − origin ≤ t1 (√(d/g̃)).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Window {
+    /// Start, counted from `origin` (√(d/g̃)).
+    pub t0: f64,
+    /// End, counted from `origin` (√(d/g̃)).
+    pub t1: f64,
+    /// The simulated time the window counts from: 0, or with `from_start` the run's start
+    /// of averaging (its first sample) (√(d/g̃)).
+    pub origin: f64,
+    /// Whether the window counts from the run's start of averaging.
+    pub from_start: bool,
 }
 
 /// The sampled series of a run's averaging window, as its `timeseries.csv` holds them:
@@ -268,6 +283,12 @@ impl TimeSeries {
                         line: k as u64 + 2,
                         reason: format!("column {} of {l:?} is not a number", c + 1),
                     })?;
+            }
+            if !v[0].is_finite() {
+                return Err(AnalysisError::Csv {
+                    line: k as u64 + 2,
+                    reason: format!("time {} is not finite", v[0]),
+                });
             }
             if s.t.last().is_some_and(|&t| v[0] <= t) {
                 return Err(AnalysisError::Csv {
@@ -385,24 +406,54 @@ impl RunRecord {
         })
     }
 
-    /// Re-averages Q, τ_g(0) and M0 over the samples of `series` with t0 ≤ t ≤ t1 (√(d/g̃)),
-    /// with the batch-means error by blocking ([`crate::stats::batch_means_converged`]), for
-    /// comparing runs over one common window (`saltus analyze --window`). Also from the
-    /// window: `q_last_quarter` (the mean Q of its last [`CEASED_TAIL`]),
-    /// `ceased_reported` ([`transport_ceased`]), `t_stationary` and `averaged_kept` (its
-    /// first sample and its span); `stationary` becomes `None` (not assessed). Errors when
-    /// the window is not finite and ordered or holds fewer than [`WINDOW_MIN_SAMPLES`]
-    /// samples.
-    pub fn rewindow(&mut self, series: &TimeSeries, t0: f64, t1: f64) -> Result<(), AnalysisError> {
+    /// Re-averages Q, τ_g(0) and M0 over the samples of `series` with t0 ≤ t − origin ≤ t1
+    /// (√(d/g̃)), with the batch-means error by blocking
+    /// ([`crate::stats::batch_means_converged`]), for comparing runs over one common window
+    /// (`saltus analyze --window`). `from_start`: the origin is the run's start of averaging
+    /// (its first sample), so that runs whose beds settled at different times are compared
+    /// at the same age of the flow; otherwise 0 (absolute simulated time). Also from the
+    /// window: `q_last_quarter` (the mean Q of its last [`CEASED_TAIL`]), `ceased_reported`
+    /// ([`transport_ceased`]), `stationary` (the runs' own test,
+    /// [`crate::equilibrium::detect`], over the window's samples), `t_stationary` and
+    /// `averaged_kept` (its first sample and its span). Errors when the window is not finite
+    /// and ordered, when the series does not cover it (its first sample more than one
+    /// sampling interval after the window's start, or its last more than one before the
+    /// window's end), when it holds fewer than [`WINDOW_MIN_SAMPLES`] samples, or when a
+    /// sample inside it is not finite.
+    pub fn rewindow(
+        &mut self,
+        series: &TimeSeries,
+        t0: f64,
+        t1: f64,
+        from_start: bool,
+    ) -> Result<(), AnalysisError> {
         if !(t0.is_finite() && t1.is_finite() && t0 < t1) {
+            return Err(AnalysisError::Window(format!(
+                "{t0}:{t1}: a window t0:t1 needs finite times with t0 < t1"
+            )));
+        }
+        let n_all = series.t.len();
+        if n_all < WINDOW_MIN_SAMPLES {
             return Err(AnalysisError::Invalid {
-                field: "window",
-                value: t1 - t0,
-                allowed: "a window t0:t1 of finite times with t0 < t1",
+                field: "window (samples inside it)",
+                value: n_all as f64,
+                allowed: "at least 16 samples of timeseries.csv inside the window",
             });
         }
-        let inside: Vec<usize> = (0..series.t.len())
-            .filter(|&k| series.t[k] >= t0 && series.t[k] <= t1)
+        let origin = if from_start { series.t[0] } else { 0.0 };
+        let (first, last) = (series.t[0], series.t[n_all - 1]);
+        // the sampling interval (uniform in a run's series)
+        let step = (last - first) / (n_all - 1) as f64;
+        let (a, b) = (origin + t0, origin + t1);
+        let slack = step * (1.0 + 1e-6);
+        if first > a + slack || last < b - slack {
+            return Err(AnalysisError::Window(format!(
+                "the series covers t = {first}-{last}, not the whole window t = {a}-{b} \
+                 (a run is averaged over the whole window or left out)"
+            )));
+        }
+        let inside: Vec<usize> = (0..n_all)
+            .filter(|&k| series.t[k] - origin >= t0 && series.t[k] - origin <= t1)
             .collect();
         if inside.len() < WINDOW_MIN_SAMPLES {
             return Err(AnalysisError::Invalid {
@@ -411,26 +462,30 @@ impl RunRecord {
                 allowed: "at least 16 samples of timeseries.csv inside the window",
             });
         }
+        for (name, x) in [
+            ("Q", &series.q),
+            ("tau_g0", &series.tau_g0),
+            ("M0", &series.m0),
+        ] {
+            if let Some(&k) = inside.iter().find(|&&k| !x[k].is_finite()) {
+                return Err(AnalysisError::Csv {
+                    line: k as u64 + 2,
+                    reason: format!(
+                        "{name} = {} at t = {} inside the window: every sample there must be finite",
+                        x[k], series.t[k]
+                    ),
+                });
+            }
+        }
         let pick = |x: &[f64]| inside.iter().map(|&k| x[k]).collect::<Vec<f64>>();
         let (q, tg, m0) = (pick(&series.q), pick(&series.tau_g0), pick(&series.m0));
-        if let Some(&bad) = [&q, &tg, &m0]
-            .iter()
-            .flat_map(|x| x.iter())
-            .find(|x| !x.is_finite())
-        {
-            return Err(AnalysisError::Invalid {
-                field: "timeseries.csv value inside the window",
-                value: bad,
-                allowed: "finite Q, tau_g0 and M0 at every sample of the window",
-            });
-        }
         let ve = |x: &[f64]| {
             crate::stats::batch_means_converged(x).map(|(value, error)| ValueErr {
                 value,
                 error: Some(error),
             })
         };
-        let (first, last) = (series.t[inside[0]], series.t[inside[inside.len() - 1]]);
+        let (w_first, w_last) = (series.t[inside[0]], series.t[inside[inside.len() - 1]]);
         let n = q.len();
         let tail = ((n as f64 * CEASED_TAIL).round() as usize).max(1);
         self.q = ve(&q);
@@ -438,10 +493,15 @@ impl RunRecord {
         self.m0 = Some(m0.iter().sum::<f64>() / n as f64);
         self.q_last_quarter = Some(q[n - tail..].iter().sum::<f64>() / tail as f64);
         self.ceased_reported = transport_ceased(&q);
-        self.stationary = None;
-        self.t_stationary = Some(first);
-        self.averaged_kept = Some(last - first);
-        self.window = Some([t0, t1]);
+        self.stationary = crate::equilibrium::detect(&q).map(|e| e.stationary);
+        self.t_stationary = Some(w_first);
+        self.averaged_kept = Some(w_last - w_first);
+        self.window = Some(Window {
+            t0,
+            t1,
+            origin,
+            from_start,
+        });
         Ok(())
     }
 
@@ -779,7 +839,11 @@ pub fn analyze(records: &[RunRecord]) -> CampaignAnalysis {
             if c.is_some() {
                 ceased += 1;
             }
-            let excluded = if r.status != "finished" {
+            // a run re-averaged over a common window covers all of it (`rewindow`): a run
+            // stopped after it (`--until`, status interrupted) or still going is usable
+            let covered =
+                r.window.is_some() && matches!(r.status.as_str(), "interrupted" | "running");
+            let excluded = if r.status != "finished" && !covered {
                 Some(format!("status {}", r.status))
             } else if r.q.is_none() || r.tau_g0.is_none() {
                 Some("no Q or tau_g(0) in the summary".into())
