@@ -58,21 +58,28 @@ def run_row(rundir, t0, t1, windowed, from_start):
         for r in rows:
             t = float(r[0])
             series.append((t, float(r[1])))
-    origin = series[0][0] if (from_start and series) else 0.0
+    if len(series) < 2:
+        raise ValueError("fewer than 2 samples in timeseries.csv")
+    origin = series[0][0] if from_start else 0.0
+    # the samples saltus_analysis's RunRecord::rewindow takes: within a quarter sampling
+    # interval of the window's edges counts as inside
+    edge = 0.25 * (series[-1][0] - series[0][0]) / (len(series) - 1)
     for t, q in series:
-        if t0 <= t - origin <= t1:
+        if t0 - edge <= t - origin <= t1 + edge:
             ts.append(t)
             qs.append(q)
     if not ts:
         raise ValueError(f"no sample of timeseries.csv in the window {t0}:{t1}")
     # the record must have averaged exactly these samples (a records file made while the
-    # run was still going would not have)
-    if (abs(rec.get("t_stationary", math.nan) - ts[0]) > 1e-9
-            or abs(rec.get("averaged_kept", math.nan) - (ts[-1] - ts[0])) > 1e-9):
+    # run was still going, or before it was restarted, would not have)
+    w = rec.get("window") or {}
+    seen = (rec.get("t_stationary"), rec.get("averaged_kept"), w.get("origin"))
+    if (None in seen or abs(seen[0] - ts[0]) > 1e-9
+            or abs(seen[1] - (ts[-1] - ts[0])) > 1e-9 or abs(seen[2] - origin) > 1e-9):
         raise ValueError(
-            f"its record averaged from t = {rec.get('t_stationary')} over "
-            f"{rec.get('averaged_kept')}, its timeseries.csv now gives t = {ts[0]}-{ts[-1]} "
-            f"in the window: records.json is stale, run saltus analyze --window again")
+            f"its record averaged from t = {seen[0]} over {seen[1]} (origin {seen[2]}), its "
+            f"timeseries.csv now gives {len(ts)} samples at t = {ts[0]}-{ts[-1]} (origin "
+            f"{origin}) in the window: records.json is stale, run saltus analyze --window again")
     q, e = rec["q"]["value"], rec["q"]["error"]
     res = s.get("results") or {}
     qrun = res.get("Q") or {}
@@ -117,16 +124,16 @@ def fmt(x, spec):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dir")
-    ap.add_argument("--from", dest="t0", type=float, default=185.0,
-                    help="window start, sqrt(d/g~) (default 185)")
+    ap.add_argument("--from", dest="t0", type=float, required=True,
+                    help="window start, sqrt(d/g~)")
     ap.add_argument("--to", dest="t1", type=float, required=True,
                     help="window end, sqrt(d/g~)")
     ap.add_argument("--from-start", action="store_true",
                     help="the window counts from each run's start of averaging, as "
                          "`saltus analyze --window T0:T1 --from-start`")
     ap.add_argument("--records", default=None,
-                    help="records.json of `saltus analyze DIR --window T0:T1` "
-                         "(default DIR/analysis-window-T0-T1/records.json)")
+                    help="records.json of `saltus analyze DIR --window T0:T1 [--from-start]` "
+                         "(default DIR/analysis-window-[from-start-]T0-T1/records.json)")
     ap.add_argument("--bin", type=float, default=25.0,
                     help="bin width of the Q(t) table, sqrt(d/g~) (default 25)")
     a = ap.parse_args()
@@ -150,7 +157,8 @@ def main():
                  f"--window {window}{flag} --no-figures`")
     windowed = {r["id"]: r for r in recs}
     for r in recs:
-        w = r.get("window") or {}
+        w = r.get("window")
+        w = w if isinstance(w, dict) else {}
         if (w.get("t0"), w.get("t1"), w.get("from_start")) != (a.t0, a.t1, a.from_start):
             sys.exit(f"error: {records}: run {r['id']} was averaged over {w or None}, "
                      f"not the window {window}{flag}")

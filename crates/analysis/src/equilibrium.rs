@@ -137,6 +137,25 @@ pub fn detect(x: &[f64]) -> Option<Equilibration> {
         }
     }
     let (n_eff, start, g) = best;
+    Some(verdict(x, start, n_eff, g, last))
+}
+
+/// The same test as [`detect`] over all of `x`, its start fixed at the first sample (no
+/// transient dropped): for a window chosen beforehand and averaged whole (`saltus analyze
+/// --window`); `None` for fewer than 16 samples.
+pub fn assess_whole(x: &[f64]) -> Option<Equilibration> {
+    let n = x.len();
+    if n < 16 {
+        return None;
+    }
+    let g = statistical_inefficiency(x);
+    Some(verdict(x, 0, n as f64 / g, g, 3 * n / 4))
+}
+
+/// The verdict on `x` from `start` on, with its inefficiency `g` and `n_eff` effectively
+/// independent samples (`last`: the latest start [`detect`] considers).
+fn verdict(x: &[f64], start: usize, n_eff: f64, g: f64, last: usize) -> Equilibration {
+    let n = x.len();
     let kept = &x[start..];
     let (mean, var) = mean_var(kept);
     let error = (var * g / kept.len() as f64).sqrt();
@@ -162,7 +181,7 @@ pub fn detect(x: &[f64]) -> Option<Equilibration> {
     } else {
         None
     };
-    Some(Equilibration {
+    Equilibration {
         start,
         len: n,
         inefficiency: g,
@@ -172,7 +191,7 @@ pub fn detect(x: &[f64]) -> Option<Equilibration> {
         mser_start: mser_start(x),
         stationary: reason.is_none(),
         reason,
-    })
+    }
 }
 
 #[cfg(test)]

@@ -332,18 +332,33 @@ fn a_window_averages_exactly_its_samples() {
     // the last 20 % of 32 samples (6.4, rounded to 6): Q = 23, 23.5, ..., 25.5, mean 24.25
     assert_eq!(rec.q_last_quarter, Some(24.25));
     assert_eq!(rec.ceased_reported, Some(false));
-    // counted from the run's start of averaging (its first sample, t = 100): the same samples
-    let mut from_start = runs(2000.0, 10.0, 0.01, 1e-4, 5.0).remove(0);
-    from_start.rewindow(&series, 10.0, 25.5, true).unwrap();
-    assert_eq!(from_start.q, rec.q);
-    assert_eq!(from_start.window.unwrap().origin, 100.0);
+    // counted from the run's start of averaging (its first sample): the same samples for a
+    // run starting at t = 100 and for one whose bed settled 37 later
+    let mut later = series.clone();
+    later.t.iter_mut().for_each(|t| *t += 37.0);
+    for (s, origin) in [(&series, 100.0), (&later, 137.0)] {
+        let mut r = runs(2000.0, 10.0, 0.01, 1e-4, 5.0).remove(0);
+        r.rewindow(s, 10.0, 25.5, true).unwrap();
+        assert_eq!(r.q, rec.q);
+        assert_eq!(r.window.unwrap().origin, origin);
+    }
+    // samples a little off the grid (within dt/2 of it in a run) are the same samples
+    for shift in [0.01, -0.01] {
+        let mut off = series.clone();
+        off.t.iter_mut().for_each(|t| *t += shift);
+        let mut r = runs(2000.0, 10.0, 0.01, 1e-4, 5.0).remove(0);
+        r.rewindow(&off, 110.0, 125.5, false).unwrap();
+        assert_eq!(r.q, rec.q);
+    }
     // a series that does not cover the whole window is refused, at either end
     let short = TimeSeries::parse(&timeseries_csv(25, |t| t - 100.0)).unwrap(); // t <= 112
-    for (t0, t1) in [(110.0, 125.5), (90.0, 111.0)] {
+    // (samples every 0.5: the window may start up to 0.5 before the first and end up to 0.5
+    // after the last; 99.4 and 112.6 are 0.6 out)
+    for (t0, t1) in [(110.0, 125.5), (90.0, 111.0), (99.4, 112.0), (100.0, 112.6)] {
         let e = rec.rewindow(&short, t0, t1, false).unwrap_err().to_string();
         assert!(
             e.contains("covers t = 100-112, not the whole window"),
-            "{e}"
+            "{t0}:{t1}: {e}"
         );
     }
     // ... while a window within one sampling interval of its ends is covered
@@ -389,6 +404,28 @@ fn a_window_reports_cessation_and_refuses_bad_windows() {
     );
     // ... and outside it does not matter
     rec.rewindow(&holed, 116.0, 139.0, false).unwrap();
+    // a gap inside the window (samples t = 120 ... 122.5 missing)
+    let mut gapped = series.clone();
+    for x in [
+        &mut gapped.t,
+        &mut gapped.q,
+        &mut gapped.tau_g0,
+        &mut gapped.m0,
+    ] {
+        x.drain(40..46);
+    }
+    let e = rec
+        .rewindow(&gapped, 100.0, 139.0, false)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("gap from t = 119.5 to 123"), "{e}");
+    // a series shorter than any window
+    let tiny = TimeSeries::parse(&timeseries_csv(15, |_| 1.0)).unwrap();
+    let e = rec
+        .rewindow(&tiny, 100.0, 107.0, false)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("only 15 samples"), "{e}");
 }
 
 /// Malformed series are refused with the line and what is wrong.
@@ -404,6 +441,10 @@ fn malformed_timeseries_are_refused_with_the_line() {
     let bad = good.replacen("100.5,1,", "100.5,x,", 1);
     let e = TimeSeries::parse(&bad).unwrap_err().to_string();
     assert!(e.contains("line 3") && e.contains("not a number"), "{e}");
+    let e = TimeSeries::parse(&good.replacen("100.5,", "NaN,", 1))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("line 3") && e.contains("not finite"), "{e}");
     let back = good.replacen("101,", "100.5,", 1);
     let e = TimeSeries::parse(&back).unwrap_err().to_string();
     assert!(e.contains("line 4") && e.contains("does not follow"), "{e}");
@@ -436,4 +477,27 @@ fn windowed_runs_stopped_after_the_window_enter_the_fits() {
         assert_eq!(r.stationary, Some(true), "{r:?}");
     }
     assert_eq!(used(&recs), vec![true, true, true, false, true]);
+}
+
+/// The window is averaged whole, so it is tested whole: a window whose first 30 % is a
+/// transient (Q = 2, then 1 with 1 % noise) is not stationary over the window, although the
+/// runs' own detection, which may drop a transient, finds the rest stationary.
+#[test]
+fn a_window_with_a_transient_is_not_stationary() {
+    let mut text = String::from(
+        "t [sqrt(d/g~)],Q [rho_p d sqrt(g~ d)],Q+ [rho_p nu],tau_g0 [rho_p g~ d],M0 [rho_p d]\n",
+    );
+    for k in 0..400 {
+        let q = if k < 120 { 2.0 } else { 1.0 } + 0.01 * noise(k);
+        text += &format!("{},{q},0,0.01,1\n", 100.0 + 0.5 * k as f64);
+    }
+    let series = TimeSeries::parse(&text).unwrap();
+    let detected = saltus_analysis::equilibrium::detect(&series.q).unwrap();
+    assert!(detected.stationary && detected.start >= 120, "{detected:?}");
+    let mut rec = runs(2000.0, 10.0, 0.01, 1e-4, 5.0).remove(0);
+    rec.rewindow(&series, 100.0, 299.5, false).unwrap();
+    assert_eq!(rec.stationary, Some(false));
+    // from the end of the transient on, it is
+    rec.rewindow(&series, 160.0, 299.5, false).unwrap();
+    assert_eq!(rec.stationary, Some(true));
 }

@@ -32,7 +32,8 @@ pub struct AnalyzeArgs {
     pub window: Option<(f64, f64)>,
     /// With --window: T0 and T1 count from each run's start of averaging (its first sample),
     /// so that runs whose beds settled at different times are compared at the same age of
-    /// the flow. Default output: DIR/analysis-window-from-start-T0-T1.
+    /// the flow. Default output: DIR/analysis-window-from-start-T0-T1. (A negative T0 is
+    /// written --window=-5:10.)
     #[arg(long, requires = "window")]
     pub from_start: bool,
 }
@@ -174,7 +175,7 @@ pub fn run(args: &AnalyzeArgs) -> Result<()> {
         let records = rewindow_all(&args.input, records, w, args.from_start);
         if records.is_empty() {
             bail!(
-                "no run has 16 or more samples in the window {}:{}: nothing to analyse",
+                "no run covers the window {}:{} with 16 or more samples: nothing to analyse",
                 w.0,
                 w.1
             );

@@ -158,7 +158,7 @@ fn analyze_re_averages_runs_over_a_common_window() {
     }
     let (code, _, e) = saltus(&["analyze", d, "--window", "1:2", "--no-figures"]);
     assert_ne!(code, 0);
-    assert!(e.contains("no run has 16 or more samples"), "{e}");
+    assert!(e.contains("no run covers the window 1:2"), "{e}");
     // counted from each run's start of averaging (t = 100 here): the same samples, its own
     // directory
     let (code, o, e) = saltus(&[

@@ -413,13 +413,15 @@ impl RunRecord {
     /// (its first sample), so that runs whose beds settled at different times are compared
     /// at the same age of the flow; otherwise 0 (absolute simulated time). Also from the
     /// window: `q_last_quarter` (the mean Q of its last [`CEASED_TAIL`]), `ceased_reported`
-    /// ([`transport_ceased`]), `stationary` (the runs' own test,
-    /// [`crate::equilibrium::detect`], over the window's samples), `t_stationary` and
-    /// `averaged_kept` (its first sample and its span). Errors when the window is not finite
-    /// and ordered, when the series does not cover it (its first sample more than one
-    /// sampling interval after the window's start, or its last more than one before the
-    /// window's end), when it holds fewer than [`WINDOW_MIN_SAMPLES`] samples, or when a
-    /// sample inside it is not finite.
+    /// ([`transport_ceased`]), `stationary` (the runs' own test over all of the window's
+    /// samples, [`crate::equilibrium::assess_whole`]: no transient is dropped, since the
+    /// whole window is averaged), `t_stationary` and `averaged_kept` (its first sample and
+    /// its span). A sample within a quarter sampling interval of an edge counts as inside.
+    /// Errors when the window is not finite and ordered, when the series does not cover it
+    /// (its first sample more than one sampling interval after the window's start, or its
+    /// last more than one before the window's end), when it holds fewer than
+    /// [`WINDOW_MIN_SAMPLES`] samples or has a gap, or when a sample inside it is not
+    /// finite.
     pub fn rewindow(
         &mut self,
         series: &TimeSeries,
@@ -434,26 +436,33 @@ impl RunRecord {
         }
         let n_all = series.t.len();
         if n_all < WINDOW_MIN_SAMPLES {
-            return Err(AnalysisError::Invalid {
-                field: "window (samples inside it)",
-                value: n_all as f64,
-                allowed: "at least 16 samples of timeseries.csv inside the window",
-            });
+            return Err(AnalysisError::Window(format!(
+                "the series has only {n_all} samples (a window needs at least \
+                 {WINDOW_MIN_SAMPLES})"
+            )));
         }
         let origin = if from_start { series.t[0] } else { 0.0 };
         let (first, last) = (series.t[0], series.t[n_all - 1]);
-        // the sampling interval (uniform in a run's series)
+        // the sampling interval: uniform in a run's series, each sample within dt/2 of it
         let step = (last - first) / (n_all - 1) as f64;
         let (a, b) = (origin + t0, origin + t1);
-        let slack = step * (1.0 + 1e-6);
+        // covered: the series starts at most one interval after the window's start and ends
+        // at most one before its end (1 % of an interval of slack for the samples' timing)
+        let slack = 1.01 * step;
         if first > a + slack || last < b - slack {
             return Err(AnalysisError::Window(format!(
                 "the series covers t = {first}-{last}, not the whole window t = {a}-{b} \
                  (a run is averaged over the whole window or left out)"
             )));
         }
+        // a sample within a quarter interval of an edge counts as on it: a sample's time is
+        // the grid's to within dt/2, and dt differs between the runs compared
+        let edge = 0.25 * step;
         let inside: Vec<usize> = (0..n_all)
-            .filter(|&k| series.t[k] - origin >= t0 && series.t[k] - origin <= t1)
+            .filter(|&k| {
+                let t = series.t[k] - origin;
+                t >= t0 - edge && t <= t1 + edge
+            })
             .collect();
         if inside.len() < WINDOW_MIN_SAMPLES {
             return Err(AnalysisError::Invalid {
@@ -461,6 +470,15 @@ impl RunRecord {
                 value: inside.len() as f64,
                 allowed: "at least 16 samples of timeseries.csv inside the window",
             });
+        }
+        if let Some(w) = inside
+            .windows(2)
+            .find(|w| series.t[w[1]] - series.t[w[0]] > 1.5 * step)
+        {
+            return Err(AnalysisError::Window(format!(
+                "the series has a gap from t = {} to {} inside the window (samples every {step})",
+                series.t[w[0]], series.t[w[1]]
+            )));
         }
         for (name, x) in [
             ("Q", &series.q),
@@ -493,7 +511,8 @@ impl RunRecord {
         self.m0 = Some(m0.iter().sum::<f64>() / n as f64);
         self.q_last_quarter = Some(q[n - tail..].iter().sum::<f64>() / tail as f64);
         self.ceased_reported = transport_ceased(&q);
-        self.stationary = crate::equilibrium::detect(&q).map(|e| e.stationary);
+        // the whole window is averaged, so the whole window is tested (no transient dropped)
+        self.stationary = crate::equilibrium::assess_whole(&q).map(|e| e.stationary);
         self.t_stationary = Some(w_first);
         self.averaged_kept = Some(w_last - w_first);
         self.window = Some(Window {
@@ -503,6 +522,14 @@ impl RunRecord {
             from_start,
         });
         Ok(())
+    }
+
+    /// Whether this run was re-averaged over a common window ([`RunRecord::rewindow`], which
+    /// requires the window covered) and stopped after it or is still going: then its status
+    /// (interrupted or running) does not keep it out of the analysis. An unstable run is
+    /// never used.
+    pub fn covers_its_window(&self) -> bool {
+        self.window.is_some() && matches!(self.status.as_str(), "interrupted" | "running")
     }
 
     /// The condition this run belongs to.
@@ -841,14 +868,17 @@ pub fn analyze(records: &[RunRecord]) -> CampaignAnalysis {
             }
             // a run re-averaged over a common window covers all of it (`rewindow`): a run
             // stopped after it (`--until`, status interrupted) or still going is usable
-            let covered =
-                r.window.is_some() && matches!(r.status.as_str(), "interrupted" | "running");
+            let covered = r.covers_its_window();
             let excluded = if r.status != "finished" && !covered {
                 Some(format!("status {}", r.status))
             } else if r.q.is_none() || r.tau_g0.is_none() {
                 Some("no Q or tau_g(0) in the summary".into())
             } else if r.stationary == Some(false) {
-                Some("never stationary".into())
+                Some(if r.window.is_some() {
+                    "not stationary over the window".into()
+                } else {
+                    "never stationary".into()
+                })
             } else if let Some(c) = &c {
                 Some(format!("transport ceased: {c}"))
             } else {
@@ -867,7 +897,7 @@ pub fn analyze(records: &[RunRecord]) -> CampaignAnalysis {
             // which stays at the threshold while Q still relaxes (docs/paper_subset.md: at
             // s = 200 the runs flagged never stationary gave 0.0106 and 0.0106, the
             // stationary ones 0.0104 and 0.0098)
-            if r.status == "finished"
+            if (r.status == "finished" || covered)
                 && r.q.is_some()
                 && c.is_none()
                 && let Some(tf) = r.tau_f_surface
