@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use saltus::coupling::output::RunReport;
-use saltus::coupling::{Control, CouplingError, Scene, StopReason, build, resume};
+use saltus::coupling::{Control, CouplingError, Scene, StopReason, build, resume, resume_extended};
 use saltus::dem::{ContactChoice, Tangential};
 use saltus::fluid::{LawOfTheWall, MixingLengthDamped};
 
@@ -108,6 +108,75 @@ fn resumed_run_is_bitwise_identical_to_an_uninterrupted_one() {
     other.seed += 1;
     let e = resume(other, &bytes, None).err().expect("scene mismatch");
     assert!(e.to_string().contains("scene"), "{e}");
+}
+
+/// A finished run extended to a longer averaging duration (`resume_extended`, what
+/// `saltus run --resume DIR --duration D` does) continues exactly as the run started with
+/// that duration: the same state, samples and statistics blocks, from the checkpoint
+/// written when the run ended as from one written before. The old end falls on a report,
+/// where a run that goes on opens a new statistics block and one that ends does not: the
+/// extension must open it (the state hash covers every block's sums).
+#[test]
+fn a_finished_run_extended_is_bitwise_the_longer_run() {
+    let mut short = small_saltation();
+    short.outputs.report_every = 0.5; // the end, t0 + 0.5 + 3.0, falls on a report
+    let mut long = short.clone();
+    long.time.duration = 4.5;
+    let here = Path::new(".");
+    let mut a = build(short.clone(), here, Some(1), |_, _| {}).unwrap();
+    let mut kept = Keep::default();
+    assert_eq!(a.run(&mut kept), StopReason::Duration);
+    let ra = a.report();
+    let end = ra.time;
+    let last = ra.records.last().expect("reports during averaging");
+    assert_eq!(last.time, end, "the short run ends on a report");
+    let finished = a.checkpoint_bytes();
+    let mut straight = build(long.clone(), here, Some(1), |_, _| {}).unwrap();
+    assert_eq!(straight.run(&mut ()), StopReason::Duration);
+    let rs = straight.report();
+    assert!(rs.time > end + 1.4, "{} vs {end}", rs.time);
+    // from the final checkpoint (on another thread count) and from one inside the window
+    let mid = kept
+        .kept
+        .first()
+        .expect("a checkpoint at t0 + 1.6")
+        .1
+        .clone();
+    for (what, bytes) in [("final", &finished), ("mid-run", &mid)] {
+        let mut b = resume_extended(long.clone(), bytes, Some(2)).unwrap();
+        assert_eq!(b.run(&mut ()), StopReason::Duration, "{what}");
+        let rb = b.report();
+        assert_eq!(b.state_hash(), straight.state_hash(), "{what}");
+        assert_eq!(rb.steps, rs.steps, "{what}");
+        assert_eq!(rb.series, rs.series, "{what}");
+        let times = |r: &RunReport| r.records.iter().map(|x| x.time).collect::<Vec<_>>();
+        assert_eq!(times(&rb), times(&rs), "{what}");
+    }
+    // with the same duration it is a plain resume: the finished run stays finished
+    let mut c = resume_extended(short.clone(), &finished, None).unwrap();
+    assert_eq!(c.run(&mut ()), StopReason::Duration);
+    assert_eq!(c.state_hash(), a.state_hash());
+    // refused: shorter, a target error, another scene; a plain resume refuses the longer one
+    let mut shorter = short.clone();
+    shorter.time.duration = 2.0;
+    let e = resume_extended(shorter, &finished, None)
+        .err()
+        .expect("shorter");
+    assert!(e.to_string().contains("time.duration = 2"), "{e}");
+    let mut target = long.clone();
+    target.time.target_error = Some(0.1);
+    let e = resume_extended(target, &finished, None)
+        .err()
+        .expect("target");
+    assert!(e.to_string().contains("time.target_error"), "{e}");
+    let mut other = long.clone();
+    other.seed += 1;
+    let e = resume_extended(other, &finished, None)
+        .err()
+        .expect("other");
+    assert!(e.to_string().contains("different scene"), "{e}");
+    let e = resume(long, &finished, None).err().expect("plain resume");
+    assert!(e.to_string().contains("different scene"), "{e}");
 }
 
 /// A wall-clock checkpoint that is due is written at the next check of the run loop (every

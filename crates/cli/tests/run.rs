@@ -192,6 +192,78 @@ fn until_then_resume_equals_the_uninterrupted_run() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `saltus run --resume DIR --duration D` extends a finished run: its outputs then equal
+/// those of the run started with duration D (samples, profiles, snapshots), scene.ron
+/// records the new duration under its old header, and what cannot be done is refused
+/// before anything is written.
+#[test]
+fn a_finished_run_extended_with_duration_equals_the_longer_run() {
+    let dir = tmp("extend");
+    let mut s = small_scene();
+    let scene = write_scene(&dir, &s);
+    s.time.duration = 4.5;
+    let longer = dir.join("longer.ron");
+    std::fs::write(&longer, s.to_ron()).unwrap();
+    let (ext, full) = (dir.join("ext"), dir.join("full"));
+    let (c, o, e) = run_scene(&scene, &ext, &["--quiet"]);
+    assert_eq!(c, 0, "{o}{e}");
+    let (c, o, e) = run_scene(&longer, &full, &["--quiet"]);
+    assert_eq!(c, 0, "{o}{e}");
+    let extp = ext.to_str().unwrap();
+    let status = |d: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join("status.json")).unwrap()).unwrap()
+    };
+    let short_series = std::fs::read_to_string(ext.join("timeseries.csv")).unwrap();
+    // refused, leaving the finished run as it was: shorter, not a number, --duration alone
+    let (c, o, e) = saltus(&["run", "--resume", extp, "--duration", "2", "--quiet"]);
+    assert_eq!(c, 1, "{o}{e}");
+    assert!(
+        e.contains("--duration 2: shorter than the run's time.duration 3"),
+        "{e}"
+    );
+    let (c, _, e) = saltus(&["run", "--resume", extp, "--duration", "NaN", "--quiet"]);
+    assert_eq!(c, 1, "{e}");
+    assert!(e.contains("--duration NaN: must be a finite"), "{e}");
+    let (c, _, e) = saltus(&["run", scene.to_str().unwrap(), "--duration", "5"]);
+    assert_eq!(c, 2, "{e}");
+    assert_eq!(status(&ext)["state"], "finished");
+    assert_eq!(
+        std::fs::read_to_string(ext.join("timeseries.csv")).unwrap(),
+        short_series
+    );
+    // the same duration: nothing to do
+    let (c, _, e) = saltus(&["run", "--resume", extp, "--duration", "3", "--quiet"]);
+    assert_eq!(c, 0, "{e}");
+    assert!(e.contains("already finished"), "{e}");
+    // extended
+    let (c, o, e) = saltus(&["run", "--resume", extp, "--duration", "4.5", "--quiet"]);
+    assert_eq!(c, 0, "{o}{e}");
+    assert_eq!(status(&ext)["state"], "finished");
+    for f in ["timeseries.csv", "profiles.csv", "fluid.csv", "grains.pvd"] {
+        let a = std::fs::read_to_string(full.join(f)).unwrap();
+        assert_eq!(a, std::fs::read_to_string(ext.join(f)).unwrap(), "{f}");
+    }
+    assert!(
+        short_series.lines().count() + 5
+            < std::fs::read_to_string(ext.join("timeseries.csv"))
+                .unwrap()
+                .lines()
+                .count()
+    );
+    let text = std::fs::read_to_string(ext.join("scene.ron")).unwrap();
+    assert!(text.starts_with("// saltus "), "{text}");
+    assert!(
+        text.contains("// extended by saltus") && text.contains("time.duration 3 -> 4.5"),
+        "{text}"
+    );
+    assert_eq!(Scene::parse(&text).unwrap(), s);
+    // and the extended run is now finished at its new duration
+    let (c, _, e) = saltus(&["run", "--resume", extp, "--quiet"]);
+    assert_eq!(c, 0, "{e}");
+    assert!(e.contains("already finished"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn an_unstable_run_exits_non_zero_and_keeps_its_outputs() {
     let dir = tmp("unstable");

@@ -33,16 +33,24 @@ pub fn read_preparing(bytes: &[u8], scene: &Scene) -> Result<DemState, CouplingE
 }
 
 fn check_scene(r: &mut BinReader<'_>, scene: &Scene) -> Result<(), CouplingError> {
-    let text = String::from_utf8_lossy(r.bytes()?).into_owned();
-    let saved = Scene::parse(&text)?;
+    let saved = saved_scene(r)?;
     if &saved != scene {
-        return Err(CouplingError::Invalid {
-            field: "checkpoint",
-            value: 0.0,
-            allowed: "the checkpoint was written by a different scene; resume with the run directory's own scene.ron",
-        });
+        return Err(different_scene());
     }
     Ok(())
+}
+
+fn saved_scene(r: &mut BinReader<'_>) -> Result<Scene, CouplingError> {
+    let text = String::from_utf8_lossy(r.bytes()?).into_owned();
+    Scene::parse(&text)
+}
+
+fn different_scene() -> CouplingError {
+    CouplingError::Invalid {
+        field: "checkpoint",
+        value: 0.0,
+        allowed: "the checkpoint was written by a different scene; resume with the run directory's own scene.ron",
+    }
 }
 
 /// Serialises the state of `sim`.
@@ -163,6 +171,25 @@ pub fn read(bytes: &[u8], scene: &Scene) -> Result<Checkpoint, CouplingError> {
     let path = std::path::Path::new("checkpoint");
     let mut r = BinReader::new(bytes, MAGIC, path)?;
     check_scene(&mut r, scene)?;
+    read_body(r)
+}
+
+/// Reads checkpoint bytes of `scene` with possibly a shorter averaging duration: the saved
+/// scene may differ from `scene` in `time.duration` only. Returns the checkpoint and the
+/// saved duration (√(d/g̃)).
+pub fn read_for_extension(bytes: &[u8], scene: &Scene) -> Result<(Checkpoint, f64), CouplingError> {
+    let path = std::path::Path::new("checkpoint");
+    let mut r = BinReader::new(bytes, MAGIC, path)?;
+    let mut saved = saved_scene(&mut r)?;
+    let duration = saved.time.duration;
+    saved.time.duration = scene.time.duration;
+    if &saved != scene {
+        return Err(different_scene());
+    }
+    Ok((read_body(r)?, duration))
+}
+
+fn read_body(mut r: BinReader<'_>) -> Result<Checkpoint, CouplingError> {
     let dem = read_state(&mut r)?;
     let fluid = if r.u64()? == 1 {
         let u = r.f64s()?;

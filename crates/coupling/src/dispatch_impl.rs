@@ -227,6 +227,31 @@ impl Visit for Resume<'_> {
     }
 }
 
+struct ResumeExtended<'a> {
+    scene: Scene,
+    bytes: &'a [u8],
+    threads: Option<usize>,
+}
+
+impl Visit for ResumeExtended<'_> {
+    type Out = Result<Box<dyn Runnable>, CouplingError>;
+    fn visit<D, C, T>(self, drag: D, contact: C, closure: T) -> Self::Out
+    where
+        D: DragLaw + 'static,
+        C: ContactModel + Copy + 'static,
+        T: TurbulenceClosure + 'static,
+    {
+        Ok(Box::new(Simulation::resume_extended(
+            self.scene,
+            drag,
+            contact,
+            closure,
+            self.bytes,
+            self.threads,
+        )?))
+    }
+}
+
 impl<'a, F: FnMut(f64, f64)> Build<'a, F> {
     fn new(scene: &Scene, base: &'a Path, threads: Option<usize>, progress: F) -> Self {
         Build {
@@ -284,6 +309,24 @@ pub fn resume(
     dispatch(
         &s,
         Resume {
+            scene,
+            bytes,
+            threads,
+        },
+    )?
+}
+
+/// Resumes a scene's run from checkpoint bytes of the same scene with a shorter averaging
+/// duration, continuing it to `scene.time.duration` ([`Simulation::resume_extended`]).
+pub fn resume_extended(
+    scene: Scene,
+    bytes: &[u8],
+    threads: Option<usize>,
+) -> Result<Box<dyn Runnable>, CouplingError> {
+    let s = scene.clone();
+    dispatch(
+        &s,
+        ResumeExtended {
             scene,
             bytes,
             threads,

@@ -31,7 +31,7 @@ pub mod window;
 
 pub use dispatch_impl::{
     Runnable, Visit, WithContact, WithDrag, build, build_with_contact, build_with_drag, dispatch,
-    resume,
+    resume, resume_extended,
 };
 pub use prepare::{BuildControl, BuildOptions, Built, build_resumable};
 pub use scene::{

@@ -188,6 +188,31 @@ pub(super) fn write_scene_file(dir: &Path, scene: &Scene, prov: &Provenance) -> 
     Ok(())
 }
 
+/// Rewrites `dir/scene.ron` with `scene` (its duration raised from `old`): the comment lines
+/// above the scene are kept, a line recording the extension is added below them.
+pub(super) fn rewrite_scene_duration(
+    dir: &Path,
+    scene: &Scene,
+    old: f64,
+    prov: &Provenance,
+) -> Result<()> {
+    let path = dir.join("scene.ron");
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let mut header: String = text
+        .lines()
+        .take_while(|l| l.trim_start().starts_with("//") || l.trim().is_empty())
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| format!("{l}\n"))
+        .collect();
+    header.push_str(&format!(
+        "// extended by saltus {} (git {}): time.duration {old} -> {} sqrt(d/g~), {}\n",
+        prov.version, prov.git, scene.time.duration, prov.command
+    ));
+    saltus_units::fs::write_atomic(&path, format!("{header}{}\n", scene.to_ron()).as_bytes())?;
+    Ok(())
+}
+
 /// The snapshot series a resumed run continues: the entries of its `grains.pvd` taken up
 /// to the checkpoint (a snapshot due at the checkpoint's time is taken before the
 /// checkpoint is written; later ones are written again, under the same names).

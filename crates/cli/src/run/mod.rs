@@ -28,7 +28,7 @@ mod summary;
 
 use dir::{
     RUN_MARKERS, Status, check_not_running, clear_run, recorded_state, resumed_snapshots,
-    write_bytes, write_scene_file,
+    rewrite_scene_duration, write_bytes, write_scene_file,
 };
 use summary::print_summary;
 
@@ -58,9 +58,16 @@ pub struct RunArgs {
     #[arg(long)]
     pub force: bool,
     /// Continue the run in this directory: from its checkpoint, else (only scene.ron, maybe
-    /// a bed-preparation checkpoint) from its scene.ron; nothing to do if it finished.
+    /// a bed-preparation checkpoint) from its scene.ron; nothing to do if it finished
+    /// (unless --duration extends it). A scene.ron whose time.duration is longer than the
+    /// checkpoint's continues that extension.
     #[arg(long, conflicts_with_all = ["scene", "out", "force"])]
     pub resume: Option<PathBuf>,
+    /// With --resume: extend the run's averaging to this duration (sqrt(d/g~); at least
+    /// the run's time.duration), also a finished run. scene.ron records the new duration;
+    /// the run goes on bitwise as if it had been started with it.
+    #[arg(long, requires = "resume")]
+    pub duration: Option<f64>,
     /// Worker threads (default: all cores from 513 grains, i.e. two grain chunks of 512;
     /// 1 below, where a step has one chunk). Results are bitwise identical for any count.
     #[arg(long)]
@@ -127,8 +134,13 @@ fn read_scene(path: &Path) -> Result<Scene> {
 enum Plan {
     /// A new run in `dir` (scene.ron written with provenance).
     Fresh { scene: Scene, base: PathBuf },
-    /// Continue from `dir/checkpoint.bin`.
-    Resume { scene: Scene, checkpoint: Vec<u8> },
+    /// Continue from `dir/checkpoint.bin`; `extended_from`: scene.ron's duration before
+    /// --duration raised it (scene.ron is rewritten once the checkpoint has been read).
+    Resume {
+        scene: Scene,
+        checkpoint: Vec<u8>,
+        extended_from: Option<f64>,
+    },
     /// Start from `dir/scene.ron` (left as it is), continuing a bed preparation if
     /// `dir/bed_checkpoint.bin` exists.
     FromSceneFile {
@@ -154,8 +166,13 @@ pub fn run(args: &RunArgs) -> Result<i32> {
                 );
             }
             let recorded = recorded_state(dir);
+            let extending_finished = args.duration.is_some()
+                && recorded
+                    .as_ref()
+                    .is_some_and(|(state, _)| state == "finished");
             if let Some((state, _)) = &recorded
                 && (state == "finished" || state == "unstable")
+                && !extending_finished
             {
                 eprintln!("{}: already {state}; nothing to do", dir.display());
                 return Ok(if state == "finished" {
@@ -171,17 +188,40 @@ pub fn run(args: &RunArgs) -> Result<i32> {
                     scene_path.display()
                 );
             }
-            let scene = read_scene(&scene_path)?;
+            let mut scene = read_scene(&scene_path)?;
             if let Some((state, v)) = &recorded
                 && state == "running"
             {
                 check_not_running(dir, v, &scene)?;
             }
+            let extended_from = match args.duration {
+                None => None,
+                Some(d) => extension(d, &scene, dir)?,
+            };
+            if let Some(old) = extended_from {
+                scene.time.duration = args.duration.unwrap_or(old);
+            } else if extending_finished {
+                eprintln!(
+                    "{}: already finished with time.duration {}; nothing to do",
+                    dir.display(),
+                    scene.time.duration
+                );
+                return Ok(EXIT_FINISHED);
+            }
             let ck = dir.join("checkpoint.bin");
             let plan = if ck.exists() {
                 let checkpoint =
                     std::fs::read(&ck).with_context(|| format!("reading {}", ck.display()))?;
-                Plan::Resume { scene, checkpoint }
+                Plan::Resume {
+                    scene,
+                    checkpoint,
+                    extended_from,
+                }
+            } else if extended_from.is_some() {
+                bail!(
+                    "--duration: {} has no checkpoint.bin to extend; resume it without --duration (or edit time.duration in its scene.ron)",
+                    dir.display()
+                );
             } else {
                 let bp = dir.join("bed_checkpoint.bin");
                 let bed_checkpoint = if bp.exists() {
@@ -245,6 +285,32 @@ pub fn run(args: &RunArgs) -> Result<i32> {
     }
 }
 
+/// Checks `--duration d` against the run's scene: `Some(old duration)` if it extends the
+/// run, `None` if it equals the recorded one; an error (before anything is written) if it is
+/// not a duration, shorter than the run's, or the scene stops at a target error.
+fn extension(d: f64, scene: &Scene, dir: &Path) -> Result<Option<f64>> {
+    let old = scene.time.duration;
+    if !(d.is_finite() && d > 0.0) {
+        bail!("--duration {d}: must be a finite averaging duration > 0 in sqrt(d/g~)");
+    }
+    if d < old {
+        bail!(
+            "--duration {d}: shorter than the run's time.duration {old} sqrt(d/g~) in {}; a run can be extended, not shortened",
+            dir.join("scene.ron").display()
+        );
+    }
+    if d == old {
+        return Ok(None);
+    }
+    if let Some(e) = scene.time.target_error {
+        bail!(
+            "--duration {d}: the run's scene stops at a target error of Q ({e}); a run with time.target_error cannot be extended (remove it from {} to run a fixed duration)",
+            dir.join("scene.ron").display()
+        );
+    }
+    Ok(Some(old))
+}
+
 /// Bed preparation: progress, checkpoints (bed_checkpoint.bin), status, signals.
 struct Preparing<'a> {
     dir: &'a Path,
@@ -290,19 +356,32 @@ fn execute(
     let quiet = args.quiet;
     let resumed_from_checkpoint = matches!(plan, Plan::Resume { .. });
     let (scene, built) = match plan {
-        Plan::Resume { scene, checkpoint } => {
-            status.write("running", "resuming from checkpoint.bin", f64::NAN)?;
+        Plan::Resume {
+            scene,
+            checkpoint,
+            extended_from,
+        } => {
+            let what = match extended_from {
+                Some(old) => format!(
+                    "resuming from checkpoint.bin, extending time.duration from {old} to {} sqrt(d/g~)",
+                    scene.time.duration
+                ),
+                None => "resuming from checkpoint.bin".to_string(),
+            };
+            status.write("running", &what, f64::NAN)?;
             if !quiet {
-                eprintln!(
-                    "resuming {} from {}",
-                    scene.name,
-                    dir.join("checkpoint.bin").display()
-                );
+                eprintln!("{what}: {} in {}", scene.name, dir.display());
             }
-            let mut sim = saltus_coupling::resume(scene.clone(), &checkpoint, args.threads)
-                .with_context(|| {
-                    format!("resuming from {}", dir.join("checkpoint.bin").display())
-                })?;
+            // the checkpoint's scene may have a shorter duration than scene.ron's: an
+            // extension (--duration, or one interrupted before its first checkpoint)
+            let mut sim =
+                saltus_coupling::resume_extended(scene.clone(), &checkpoint, args.threads)
+                    .with_context(|| {
+                        format!("resuming from {}", dir.join("checkpoint.bin").display())
+                    })?;
+            if let Some(old) = extended_from {
+                rewrite_scene_duration(dir, &scene, old, &prov)?;
+            }
             sim.set_wall_start(started);
             (scene, Built::Ready(sim))
         }

@@ -157,8 +157,19 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
         threads: Option<usize>,
     ) -> Result<Self, CouplingError> {
         scene.validate()?;
-        let resolved = scene.resolve()?;
         let ck = crate::checkpoint::read(bytes, &scene)?;
+        Self::from_checkpoint(scene, law, contact, closure, ck, threads)
+    }
+
+    fn from_checkpoint(
+        scene: Scene,
+        law: D,
+        contact: C,
+        closure: T,
+        ck: crate::checkpoint::Checkpoint,
+        threads: Option<usize>,
+    ) -> Result<Self, CouplingError> {
+        let resolved = scene.resolve()?;
         let mut dem = Dem::new(contact, dem_params(&scene), ck.dem.grains.clone())?;
         dem.import_state(ck.dem.clone())?;
         if let Some(t) = threads.or_else(|| default_threads(dem.grains().len())) {
@@ -167,6 +178,85 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
         let mut sim = Self::assemble(scene, resolved, dem, law, closure)?;
         crate::checkpoint::restore(&mut sim, ck)?;
         Ok(sim)
+    }
+
+    /// Resumes a run from a checkpoint of the same scene with a longer averaging duration:
+    /// `scene` is the run's scene with `time.duration` raised (the checkpoint's scene may
+    /// differ from it there and nowhere else). The run continues exactly as if it had been
+    /// started with the longer duration, also from the checkpoint written when it finished
+    /// (bitwise: the same state, samples and statistics blocks; `tests/coupled.rs`
+    /// `a_finished_run_extended_is_bitwise_the_longer_run`). Refused with a longer duration
+    /// than the checkpoint's only: for a shorter one, for a run that stopped at its
+    /// target error, and for a scene with a target error (whose stopping test the
+    /// extension would have to replay at the old end).
+    pub fn resume_extended(
+        scene: Scene,
+        law: D,
+        contact: C,
+        closure: T,
+        bytes: &[u8],
+        threads: Option<usize>,
+    ) -> Result<Self, CouplingError> {
+        scene.validate()?;
+        let (ck, saved_duration) = crate::checkpoint::read_for_extension(bytes, &scene)?;
+        let duration = scene.time.duration;
+        if duration.total_cmp(&saved_duration).is_lt() {
+            return Err(CouplingError::OutOfRange {
+                field: "time.duration",
+                value: duration,
+                allowed: format!(
+                    "a run can be extended, not shortened: at least the checkpoint's {saved_duration} sqrt(d/g~)"
+                ),
+            });
+        }
+        if duration != saved_duration && scene.time.target_error.is_some() {
+            return Err(CouplingError::Invalid {
+                field: "time.target_error",
+                value: scene.time.target_error.unwrap_or(f64::NAN),
+                allowed: "a run with a target error cannot be extended (its stopping test would have to be replayed); remove target_error from scene.ron first",
+            });
+        }
+        let mut sim = Self::from_checkpoint(scene, law, contact, closure, ck, threads)?;
+        if duration != saved_duration {
+            sim.extend_clock()?;
+        }
+        Ok(sim)
+    }
+
+    /// Moves the end of the run to `t_average + time.duration` (bitwise the value a run
+    /// started with that duration computes, `t0 + spin_up + duration`) and, if the
+    /// checkpoint was the one written when the run reached its old end, undoes what ending
+    /// changed: the phase goes back to averaging, and the statistics block that the report
+    /// at the old end would have opened (had the run gone on) is opened now.
+    fn extend_clock(&mut self) -> Result<(), CouplingError> {
+        let dt = self.dem.dt();
+        let t = self.dem.time();
+        let t_end = self.clock.t_average + self.scene.time.duration;
+        if self.clock.phase == Phase::Done {
+            if t < self.clock.t_end - 0.5 * dt {
+                return Err(CouplingError::Invalid {
+                    field: "checkpoint",
+                    value: t,
+                    allowed: "the run stopped at its target error before its end; it cannot be extended",
+                });
+            }
+            if t < t_end - 0.5 * dt {
+                self.clock.phase = Phase::Averaging;
+                // the run loop opens the next block at a report during averaging unless the
+                // run ends there
+                if self.stats.records.last().is_some_and(|r| r.time == t)
+                    && self
+                        .stats
+                        .blocks
+                        .last()
+                        .is_some_and(|b| b.profile.samples > 0)
+                {
+                    self.stats.start_block(t);
+                }
+            }
+        }
+        self.clock.t_end = t_end;
+        Ok(())
     }
 
     /// Common construction of the fluid part, statistics and schedule.
