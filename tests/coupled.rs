@@ -163,9 +163,14 @@ fn a_finished_run_extended_is_bitwise_the_longer_run() {
         .err()
         .expect("shorter");
     assert!(e.to_string().contains("time.duration = 2"), "{e}");
-    let mut target = long.clone();
-    target.time.target_error = Some(0.1);
-    let e = resume_extended(target, &finished, None)
+    // a run with a target error (too small to stop this one)
+    let mut short_target = short.clone();
+    short_target.time.target_error = Some(1e-12);
+    let mut t = build(short_target.clone(), here, Some(1), |_, _| {}).unwrap();
+    assert_eq!(t.run(&mut ()), StopReason::Duration);
+    let mut long_target = short_target;
+    long_target.time.duration = 4.5;
+    let e = resume_extended(long_target, &t.checkpoint_bytes(), None)
         .err()
         .expect("target");
     assert!(e.to_string().contains("time.target_error"), "{e}");

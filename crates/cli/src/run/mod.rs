@@ -157,6 +157,14 @@ pub fn run(args: &RunArgs) -> Result<i32> {
     {
         bail!("--until {u}: must be a simulated time in sqrt(d/g~)");
     }
+    // clap does not enforce `requires = "resume"` here: it drops a requirement whose target
+    // conflicts with an argument given (the scene)
+    if args.duration.is_some() && args.resume.is_none() {
+        eprintln!(
+            "error: --duration extends an existing run and needs --resume DIR (a new run takes its duration from the scene's time.duration)"
+        );
+        return Ok(EXIT_USAGE);
+    }
     let (dir, plan) = match &args.resume {
         Some(dir) => {
             if !dir.is_dir() {
