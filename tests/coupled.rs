@@ -184,6 +184,43 @@ fn a_finished_run_extended_is_bitwise_the_longer_run() {
     assert!(e.to_string().contains("different scene"), "{e}");
 }
 
+/// A checkpoint the caller fails to write (a full disk) stops the run with
+/// `StopReason::OutputFailed`, not as an instability: the state is intact, and a
+/// checkpoint of it resumes to the uninterrupted run's state. (Before, the I/O error
+/// became `Unstable`, and `saltus run --resume` refuses unstable runs.)
+#[test]
+fn a_failed_checkpoint_write_is_an_output_failure_and_the_run_resumes() {
+    struct DiskFull;
+    impl Control for DiskFull {
+        fn checkpoint(&mut self, _bytes: &[u8], _r: &RunReport) -> Result<(), CouplingError> {
+            Err(CouplingError::Io {
+                path: "checkpoint.bin".into(),
+                reason: "No space left on device (os error 28)".into(),
+            })
+        }
+    }
+    let scene = small_saltation();
+    let here = Path::new(".");
+    let mut a = build(scene.clone(), here, Some(1), |_, _| {}).unwrap();
+    let stop = a.run(&mut DiskFull);
+    let StopReason::OutputFailed(what) = &stop else {
+        panic!("expected an output failure, got {stop:?}");
+    };
+    assert!(
+        what.starts_with("writing a checkpoint failed at t = ") && what.contains("os error 28"),
+        "{what}"
+    );
+    // it stopped at the first simulated-time checkpoint, t0 + 1.6, well before the end
+    let (t_stop, t_avg) = (a.report().time, a.report().t_average);
+    assert!(t_stop < t_avg + 3.0 - 1.0, "{t_stop}");
+    let mut b = resume(scene.clone(), &a.checkpoint_bytes(), Some(2)).unwrap();
+    assert_eq!(b.run(&mut ()), StopReason::Duration);
+    let mut c = build(scene, here, Some(1), |_, _| {}).unwrap();
+    assert_eq!(c.run(&mut ()), StopReason::Duration);
+    assert_eq!(b.state_hash(), c.state_hash());
+    assert_eq!(b.report().series, c.report().series);
+}
+
 /// A wall-clock checkpoint that is due is written at the next check of the run loop (every
 /// event, here every statistics sample), not only when that check happens to fall on a
 /// fluid update. Before, the loop waited for an update boundary: with 50 steps per update,

@@ -264,6 +264,46 @@ fn a_finished_run_extended_with_duration_equals_the_longer_run() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// An output that cannot be written (here the snapshot directory: `snapshots` is a file)
+/// stops the run as failed (exit 1), not unstable, with the reason in status.json; once
+/// the cause is gone, `--resume` continues it to the uninterrupted run's samples. The
+/// missed snapshot is taken at the resumed run's first check, so grains.pvd is not
+/// compared.
+#[test]
+fn a_failed_output_leaves_a_resumable_failed_run() {
+    let dir = tmp("outfail");
+    let scene = write_scene(&dir, &small_scene());
+    let (full, part) = (dir.join("full"), dir.join("part"));
+    let (c, o, e) = run_scene(&scene, &full, &["--quiet"]);
+    assert_eq!(c, 0, "{o}{e}");
+    std::fs::create_dir_all(&part).unwrap();
+    std::fs::copy(full.join("scene.ron"), part.join("scene.ron")).unwrap();
+    std::fs::write(part.join("snapshots"), "not a directory").unwrap();
+    let partp = part.to_str().unwrap();
+    let (c, o, e) = saltus(&["run", "--resume", partp, "--quiet"]);
+    assert_eq!(c, 1, "{o}{e}");
+    assert!(
+        e.contains("error: writing a snapshot failed at t = "),
+        "{e}"
+    );
+    assert!(e.contains(&format!("saltus run --resume {partp}")), "{e}");
+    let status: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(part.join("status.json")).unwrap()).unwrap();
+    assert_eq!(status["state"], "failed", "{status}");
+    assert!(
+        status["reason"].as_str().unwrap().contains("snapshot"),
+        "{status}"
+    );
+    std::fs::remove_file(part.join("snapshots")).unwrap();
+    let (c, o, e) = saltus(&["run", "--resume", partp, "--quiet"]);
+    assert_eq!(c, 0, "{o}{e}");
+    for f in ["timeseries.csv", "profiles.csv", "fluid.csv"] {
+        let a = std::fs::read_to_string(full.join(f)).unwrap();
+        assert_eq!(a, std::fs::read_to_string(part.join(f)).unwrap(), "{f}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn an_unstable_run_exits_non_zero_and_keeps_its_outputs() {
     let dir = tmp("unstable");

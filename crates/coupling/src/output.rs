@@ -353,6 +353,7 @@ pub fn summary(r: &RunReport, stop: &StopReason, prov: &Provenance) -> Value {
     let scales = r.resolved.env.as_ref().map(Scales::of);
     let (status, reason) = match stop {
         StopReason::Unstable(what) => ("unstable", what.clone()),
+        StopReason::OutputFailed(what) => ("failed", what.clone()),
         StopReason::Running => ("running", "checkpoint".into()),
         // stopped resumably: not finished (status.json and `--resume` rely on this)
         StopReason::WallClock => ("interrupted", "wall_clock".into()),

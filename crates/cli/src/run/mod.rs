@@ -487,9 +487,20 @@ fn execute(
     }
     let report = sim.report();
     // the final checkpoint lets a finished run be extended or inspected
-    write_bytes(&dir.join("checkpoint.bin"), &sim.checkpoint_bytes())?;
-    for note in write_all(dir, &report, &stop, &prov)? {
-        eprintln!("note: {note}");
+    let finals = write_bytes(&dir.join("checkpoint.bin"), &sim.checkpoint_bytes())
+        .and_then(|()| write_all(dir, &report, &stop, &prov));
+    match (finals, &stop) {
+        (Ok(notes), _) => {
+            for note in notes {
+                eprintln!("note: {note}");
+            }
+        }
+        // the run already stopped because an output failed: say so, not the second failure
+        // (atomic writes leave the last complete checkpoint.bin in place)
+        (Err(e), StopReason::OutputFailed(_)) => eprintln!(
+            "note: the final checkpoint and outputs could not be written either ({e}); the run resumes from the last checkpoint.bin written"
+        ),
+        (Err(e), _) => return Err(e.into()),
     }
     print_summary(&report, &stop, dir);
     let (state, reason, code) = match &stop {
@@ -500,6 +511,7 @@ fn execute(
             EXIT_FINISHED,
         ),
         StopReason::Unstable(what) => ("unstable", what.clone(), EXIT_UNSTABLE),
+        StopReason::OutputFailed(what) => ("failed", what.clone(), EXIT_FAILED),
         StopReason::WallClock | StopReason::Interrupted => (
             "interrupted",
             interruption(&stop, signals, &scene),
@@ -512,6 +524,12 @@ fn execute(
         eprintln!(
             "error: the run went unstable: {what}; outputs up to that point are in {}",
             dir.display()
+        );
+    }
+    if let StopReason::OutputFailed(what) = &stop {
+        eprintln!(
+            "error: {what}; outputs up to that point are in {dir}; once the cause is fixed, continue with `saltus run --resume {dir}`",
+            dir = dir.display()
         );
     }
     Ok(code)

@@ -9,6 +9,7 @@ use saltus_coupling::output::RunReport;
 fn stop_text(stop: &StopReason) -> &'static str {
     match stop {
         StopReason::Unstable(_) => "UNSTABLE",
+        StopReason::OutputFailed(_) => "FAILED (an output could not be written)",
         StopReason::Duration => "finished",
         StopReason::TargetError => "finished (target error reached)",
         StopReason::WallClock => "stopped at the wall-clock limit",

@@ -79,6 +79,10 @@ pub enum StopReason {
     Interrupted,
     /// Numerical instability (what, where, when).
     Unstable(String),
+    /// An output written through [`Control`] (a checkpoint or a snapshot) failed, e.g. a
+    /// full disk: not an instability. The state is intact and the run can be resumed from
+    /// its last checkpoint once the cause is fixed.
+    OutputFailed(String),
 }
 
 /// Callbacks of a running simulation (progress, outputs); all have no-op defaults.

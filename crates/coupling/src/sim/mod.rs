@@ -489,7 +489,8 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
     }
 
     /// Runs to the end (or until a stop condition), calling `ctl`. Instabilities stop the
-    /// run with [`StopReason::Unstable`] naming what, where and when; the state so far stays
+    /// run with [`StopReason::Unstable`] naming what, where and when; a failed output of
+    /// `ctl` (checkpoint, snapshot) with [`StopReason::OutputFailed`]; the state so far stays
     /// available for output.
     pub fn run(&mut self, ctl: &mut dyn Control) -> StopReason {
         if self.clock.phase == Phase::Done {
@@ -567,7 +568,9 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
                 self.clock.next_sample += sample_every;
             }
             if t >= self.clock.next_snapshot - 0.5 * dt {
-                ctl.snapshot(self.clock.snapshots, t, self.dem.grains())?;
+                if let Err(e) = ctl.snapshot(self.clock.snapshots, t, self.dem.grains()) {
+                    return Ok(output_failed("snapshot", &e, t));
+                }
                 self.clock.snapshots += 1;
                 self.clock.next_snapshot += snap_every.unwrap_or(f64::INFINITY);
             }
@@ -607,7 +610,9 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
                 }
                 let bytes = crate::checkpoint::write(self);
                 let report = crate::output::RunReport::of(self);
-                ctl.checkpoint(&bytes, &report)?;
+                if let Err(e) = ctl.checkpoint(&bytes, &report) {
+                    return Ok(output_failed("checkpoint", &e, t));
+                }
             }
             if t >= self.clock.t_end - 0.5 * dt {
                 self.clock.phase = Phase::Done;
@@ -704,4 +709,12 @@ impl Stretch {
         }
         Ok(())
     }
+}
+
+/// The stop of a run whose output `what` failed at simulated time `t` (an I/O problem, not
+/// an instability: the run stays resumable).
+fn output_failed(what: &str, e: &CouplingError, t: f64) -> StopReason {
+    StopReason::OutputFailed(format!(
+        "writing a {what} failed at t = {t:.4} sqrt(d/g~): {e}"
+    ))
 }
