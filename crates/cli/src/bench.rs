@@ -218,6 +218,47 @@ fn steal_line(start: Option<CpuTicks>) -> String {
     }
 }
 
+/// Largest over smallest of the finite positive values (NaN with fewer than two).
+fn spread(v: &[f64]) -> f64 {
+    let ok: Vec<f64> = v
+        .iter()
+        .copied()
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .collect();
+    if ok.len() < 2 {
+        return f64::NAN;
+    }
+    let max = ok.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let min = ok.iter().copied().fold(f64::INFINITY, f64::min);
+    max / min
+}
+
+/// Above this max/min across rounds, a benchmark's medians are flagged as unreadable.
+const SPREAD_LIMIT: f64 = 1.2;
+
+/// The per-round range of a measured quantity, with a warning when the rounds disagree by
+/// more than [`SPREAD_LIMIT`] (the machine's speed changed during the benchmark: steal
+/// does not show contention for shared caches and memory bandwidth).
+fn spread_line(what: &str, v: &[f64]) -> String {
+    let s = spread(v);
+    let (lo, hi) = v
+        .iter()
+        .copied()
+        .filter(|x| x.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(x), b.max(x))
+        });
+    if s > SPREAD_LIMIT {
+        format!(
+            "# warning: {what} ranged {lo:.4} to {hi:.4} over the rounds ({s:.2}x > {SPREAD_LIMIT}): the machine's speed changed during the benchmark; do not read the medians as a measurement, rerun on a quiet machine"
+        )
+    } else if s.is_finite() {
+        format!("# {what} per round: {lo:.4} to {hi:.4} ({s:.2}x)")
+    } else {
+        format!("# {what}: one round, no spread (use --repeat 3 or more)")
+    }
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.retain(|x| x.is_finite());
     if v.is_empty() {
@@ -262,6 +303,15 @@ fn dem(a: &DemBenchArgs) -> Result<()> {
             l2.push(r2);
         }
     }
+    // the targets' ratios round by round (interleaving makes each round's pair comparable)
+    let per_round =
+        |a: &[f64], b: &[f64]| -> Vec<f64> { a.iter().zip(b).map(|(x, y)| x / y).collect() };
+    let spreads = [
+        spread_line("saltus_1_thread/lammps_1_rank", &per_round(&s1, &l1)),
+        spread_line("saltus_2_threads/saltus_1_thread", &per_round(&s2, &s1)),
+        spread_line("saltus 1-thread rate", &s1),
+        spread_line("lammps 1-rank rate", &l1),
+    ];
     let (s1, s2, l1, l2) = (median(s1), median(s2), median(l1), median(l2));
     crate::outln!(
         "# medians over {rounds} interleaved round(s) of {} steps, {n} grains",
@@ -292,6 +342,12 @@ fn dem(a: &DemBenchArgs) -> Result<()> {
         s2 / s1
     );
     crate::outln!("ratio saltus_2_threads/lammps_2_ranks = {:.2}", s2 / l2);
+    for line in &spreads {
+        // without LAMMPS (--no-lammps) its lines have nothing to say
+        if !(a.no_lammps && line.contains("lammps")) {
+            crate::outln!("{line}");
+        }
+    }
     crate::outln!("{}", steal_line(ticks));
     crate::outln!("# saltus final kinetic energy {ke:.2} (LAMMPS prints ~280-340 over its run)");
     crate::outln!(
@@ -450,6 +506,14 @@ fn coupled(a: &CoupledBenchArgs) -> Result<()> {
         1000.0 * t.builds_per_step.1
     );
     crate::outln!("ratio coupled/dem_only = {:.3} (target <= 1.25)", mc / md);
+    let ratios: Vec<f64> = t
+        .coupled
+        .iter()
+        .zip(&t.dem_only)
+        .map(|(c, d)| c / d)
+        .collect();
+    crate::outln!("{}", spread_line("coupled/dem_only", &ratios));
+    crate::outln!("{}", spread_line("DEM-only time", &t.dem_only));
     // the flow's cost in absolute terms, and what these costs mean for a production run
     // (README, "What the missed targets would take")
     crate::outln!(
@@ -475,11 +539,27 @@ fn wall_minutes(ns_per_grain_step: f64, grains: usize, dt: f64, duration: f64) -
 
 #[cfg(test)]
 mod tests {
-    use super::{CpuTicks, wall_minutes};
+    use super::{CpuTicks, spread, spread_line, wall_minutes};
 
     /// The projection is grain-steps times the cost: 1 000 grains for 60 √(d/g̃) at
     /// dt = 10⁻³ are 6·10⁷ grain-steps, 0.06 s at 1 ns each (10⁻³ min); it scales linearly in
     /// the cost, the grains and the duration, and inversely in dt.
+    #[test]
+    fn spread_is_max_over_min_and_flags_rounds_that_disagree() {
+        assert_eq!(spread(&[2.0, 3.0, 2.5]), 1.5);
+        assert!(spread(&[2.0]).is_nan());
+        // NaN, zero and negative rates (a failed round) are left out
+        assert_eq!(spread(&[f64::NAN, 4.0, 0.0, -1.0, 5.0]), 1.25);
+        let w = spread_line("x", &[1.0, 1.3]);
+        assert!(
+            w.starts_with("# warning: x ranged 1.0000 to 1.3000") && w.contains("1.30x"),
+            "{w}"
+        );
+        let ok = spread_line("x", &[1.0, 1.1, 1.05]);
+        assert_eq!(ok, "# x per round: 1.0000 to 1.1000 (1.10x)");
+        assert!(spread_line("x", &[1.0]).contains("one round"));
+    }
+
     #[test]
     fn wall_minutes_is_grain_steps_times_cost() {
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs();
