@@ -87,14 +87,21 @@ pub const CEASED_TAIL: f64 = 0.2;
 /// Whether transport ceased in the sampled series `q` of the averaging window (see
 /// [`CEASED_FRACTION`]); `None` below 20 samples.
 pub fn transport_ceased(q: &[f64]) -> Option<bool> {
-    let n = q.len();
-    (n >= 20).then(|| {
-        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-        let all = mean(q);
-        let tail_len = ((n as f64 * CEASED_TAIL).round() as usize).max(1);
-        let tail = mean(&q[n - tail_len..]);
-        all > 0.0 && tail < CEASED_FRACTION * all
+    (q.len() >= 20).then(|| {
+        let all = q.iter().sum::<f64>() / q.len() as f64;
+        all > 0.0 && tail_mean(q) < CEASED_FRACTION * all
     })
+}
+
+/// Mean of the last [`CEASED_TAIL`] of `q` (at least its last sample; NaN if empty): what
+/// [`transport_ceased`] compares with the whole mean, and a record's `q_last_quarter`.
+pub(crate) fn tail_mean(q: &[f64]) -> f64 {
+    let n = q.len();
+    if n == 0 {
+        return f64::NAN;
+    }
+    let tail = ((n as f64 * CEASED_TAIL).round() as usize).max(1);
+    q[n - tail..].iter().sum::<f64>() / tail as f64
 }
 
 /// The two threshold estimates disagree beyond this many combined standard errors.

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{CEASED_TAIL, RunRecord, ValueErr, transport_ceased};
+use super::{RunRecord, ValueErr, transport_ceased};
 use crate::AnalysisError;
 
 /// A common averaging window of [`RunRecord::rewindow`]: t0 ≤ t − origin ≤ t1 (√(d/g̃)).
@@ -108,7 +108,7 @@ impl RunRecord {
     /// (`saltus analyze --window`). `from_start`: the origin is the run's start of averaging
     /// (its first sample), so that runs whose beds settled at different times are compared
     /// at the same age of the flow; otherwise 0 (absolute simulated time). Also from the
-    /// window: `q_last_quarter` (the mean Q of its last [`CEASED_TAIL`]), `ceased_reported`
+    /// window: `q_last_quarter` (the mean Q of its last [`super::CEASED_TAIL`]), `ceased_reported`
     /// ([`transport_ceased`]), `stationary` (the runs' own test over all of the window's
     /// samples, [`crate::equilibrium::assess_whole`]: no transient is dropped, since the
     /// whole window is averaged), `t_stationary` and `averaged_kept` (its first sample and
@@ -201,11 +201,10 @@ impl RunRecord {
         };
         let (w_first, w_last) = (series.t[inside[0]], series.t[inside[inside.len() - 1]]);
         let n = q.len();
-        let tail = ((n as f64 * CEASED_TAIL).round() as usize).max(1);
         self.q = ve(&q);
         self.tau_g0 = ve(&tg);
         self.m0 = Some(m0.iter().sum::<f64>() / n as f64);
-        self.q_last_quarter = Some(q[n - tail..].iter().sum::<f64>() / tail as f64);
+        self.q_last_quarter = Some(super::tail_mean(&q));
         self.ceased_reported = transport_ceased(&q);
         // the whole window is averaged, so the whole window is tested (no transient dropped)
         self.stationary = crate::equilibrium::assess_whole(&q).map(|e| e.stationary);
