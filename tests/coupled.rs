@@ -120,6 +120,8 @@ fn resumed_run_is_bitwise_identical_to_an_uninterrupted_one() {
 fn a_finished_run_extended_is_bitwise_the_longer_run() {
     let mut short = small_saltation();
     short.outputs.report_every = 0.5; // the end, t0 + 0.5 + 3.0, falls on a report
+    // and on the second simulated-time checkpoint: written in the loop at the last step
+    short.outputs.checkpoint_every_time = Some(1.75);
     let mut long = short.clone();
     long.time.duration = 4.5;
     let here = Path::new(".");
@@ -131,18 +133,31 @@ fn a_finished_run_extended_is_bitwise_the_longer_run() {
     let last = ra.records.last().expect("reports during averaging");
     assert_eq!(last.time, end, "the short run ends on a report");
     let finished = a.checkpoint_bytes();
+    assert_eq!(
+        kept.kept.len(),
+        2,
+        "checkpoints at t0 + 1.75 and at the end"
+    );
+    let (t_last, at_end) = kept.kept[1].clone();
+    assert_eq!(t_last, end);
+    // resumed from the loop's checkpoint at the end, the run ends at once, as from the
+    // final one (the end is decided before that checkpoint is written)
+    let mut e = resume(short.clone(), &at_end, None).unwrap();
+    assert_eq!(e.run(&mut ()), StopReason::Duration);
+    assert_eq!(e.report().steps, ra.steps);
+    assert_eq!(e.state_hash(), a.state_hash());
     let mut straight = build(long.clone(), here, Some(1), |_, _| {}).unwrap();
     assert_eq!(straight.run(&mut ()), StopReason::Duration);
     let rs = straight.report();
     assert!(rs.time > end + 1.4, "{} vs {end}", rs.time);
-    // from the final checkpoint (on another thread count) and from one inside the window
-    let mid = kept
-        .kept
-        .first()
-        .expect("a checkpoint at t0 + 1.6")
-        .1
-        .clone();
-    for (what, bytes) in [("final", &finished), ("mid-run", &mid)] {
+    // from the final checkpoint (on another thread count), from the loop's at the end and
+    // from one inside the window
+    let mid = kept.kept[0].1.clone();
+    for (what, bytes) in [
+        ("final", &finished),
+        ("the loop's at the end", &at_end),
+        ("mid-run", &mid),
+    ] {
         let mut b = resume_extended(long.clone(), bytes, Some(2)).unwrap();
         assert_eq!(b.run(&mut ()), StopReason::Duration, "{what}");
         let rb = b.report();

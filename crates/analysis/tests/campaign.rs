@@ -450,9 +450,9 @@ fn malformed_timeseries_are_refused_with_the_line() {
     assert!(e.contains("line 4") && e.contains("does not follow"), "{e}");
 }
 
-/// A run stopped after the window (`saltus run --until`, status "interrupted") is used in
-/// the fits once it is re-averaged over a window it covers, and not before; an unstable run
-/// never is.
+/// A run stopped after the window (`saltus run --until`, status "interrupted", or by an
+/// output it could not write, "failed") is used in the fits once it is re-averaged over a
+/// window it covers, and not before; an unstable run never is.
 #[test]
 fn windowed_runs_stopped_after_the_window_enter_the_fits() {
     let used =
@@ -461,9 +461,11 @@ fn windowed_runs_stopped_after_the_window_enter_the_fits() {
     assert_eq!(used(&recs), vec![true; 5]);
     recs[2].status = "interrupted".into();
     recs[3].status = "unstable".into();
-    assert_eq!(used(&recs), vec![true, true, false, false, true]);
+    // stopped by an output it could not write (resumable)
+    recs[4].status = "failed".into();
+    assert_eq!(used(&recs), vec![true, true, false, false, false]);
     // a stationary series around each run's own Q and tau_g(0) (pseudo-noise of 1 %)
-    for r in recs.iter_mut().skip(2).take(2) {
+    for r in recs.iter_mut().skip(2) {
         let (q, tg) = (r.q.unwrap().value, r.tau_g0.unwrap().value);
         let mut text = String::from(
             "t [sqrt(d/g~)],Q [rho_p d sqrt(g~ d)],Q+ [rho_p nu],tau_g0 [rho_p g~ d],M0 [rho_p d]\n",

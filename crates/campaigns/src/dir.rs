@@ -256,6 +256,19 @@ fn scene_in(dir: &Path, id: &str) -> Option<Scene> {
     Scene::parse(&text).ok()
 }
 
+/// Whether a run directory's scene `existing` is still the campaign's `planned` run: equal,
+/// or extended (`saltus run --resume DIR --duration D`: the same scene with a longer
+/// averaging duration).
+pub(crate) fn same_run(existing: &Scene, planned: &Scene) -> bool {
+    if existing.time.duration > planned.time.duration {
+        let mut e = existing.clone();
+        e.time.duration = planned.time.duration;
+        &e == planned
+    } else {
+        existing == planned
+    }
+}
+
 fn list(v: &[&String]) -> String {
     let n = v.len();
     let shown: Vec<&str> = v.iter().take(5).map(|s| s.as_str()).collect();
@@ -289,7 +302,7 @@ pub fn prepare(
                 .runs
                 .iter()
                 .filter(|r| old_ids.contains(&r.id))
-                .filter(|r| scene_in(dir, &r.id).is_some_and(|s| s != r.scene))
+                .filter(|r| scene_in(dir, &r.id).is_some_and(|s| !same_run(&s, &r.scene)))
                 .map(|r| &r.id)
                 .collect();
             let ok = removed.is_empty() && changed.is_empty() && (added.is_empty() || extend);
@@ -456,5 +469,26 @@ impl Lock {
 impl Drop for Lock {
     fn drop(&mut self) {
         let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::same_run;
+    use saltus_coupling::Scene;
+
+    /// A run extended by `saltus run --resume DIR --duration D` is still the campaign's run;
+    /// a shortened one, or one changed elsewhere, is not.
+    #[test]
+    fn an_extended_run_is_the_same_run_and_other_changes_are_not() {
+        let planned = Scene::default_scene();
+        assert!(same_run(&planned, &planned));
+        let mut longer = planned.clone();
+        longer.time.duration += 100.0;
+        assert!(same_run(&longer, &planned));
+        assert!(!same_run(&planned, &longer));
+        let mut other = longer.clone();
+        other.seed += 1;
+        assert!(!same_run(&other, &planned));
     }
 }

@@ -46,6 +46,44 @@ fn write_scene(dir: &Path, s: &Scene) -> PathBuf {
     p
 }
 
+/// `error_vs_time.csv` without its wall-clock column (the one output a resumed or extended
+/// run may not share with the uninterrupted one).
+fn error_vs_time_without_wall(dir: &Path) -> String {
+    let text = std::fs::read_to_string(dir.join("error_vs_time.csv")).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let wall = header.iter().position(|h| h.starts_with("wall")).unwrap();
+    text.lines()
+        .map(|l| {
+            let mut f: Vec<&str> = l.split(',').collect();
+            f.remove(wall);
+            f.join(",")
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// `summary.json` without what depends on the wall clock or the command line (keys naming
+/// wall time or cost, and the provenance object `saltus`), for comparing runs made
+/// differently.
+fn summary_without_wall(dir: &Path) -> serde_json::Value {
+    fn strip(v: &mut serde_json::Value) {
+        match v {
+            serde_json::Value::Object(m) => {
+                m.retain(|k, _| {
+                    k != "saltus" && !["wall", "cost", "seconds"].iter().any(|w| k.contains(w))
+                });
+                m.values_mut().for_each(strip);
+            }
+            serde_json::Value::Array(a) => a.iter_mut().for_each(strip),
+            _ => {}
+        }
+    }
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    strip(&mut v);
+    v
+}
+
 #[test]
 fn scene_prints_the_commented_default() {
     let (code, out, _) = saltus(&["scene"]);
@@ -243,6 +281,14 @@ fn a_finished_run_extended_with_duration_equals_the_longer_run() {
         let a = std::fs::read_to_string(full.join(f)).unwrap();
         assert_eq!(a, std::fs::read_to_string(ext.join(f)).unwrap(), "{f}");
     }
+    assert_eq!(
+        error_vs_time_without_wall(&full),
+        error_vs_time_without_wall(&ext)
+    );
+    assert!(
+        summary_without_wall(&full) == summary_without_wall(&ext),
+        "summary.json differs beyond wall time and provenance"
+    );
     assert!(
         short_series.lines().count() + 5
             < std::fs::read_to_string(ext.join("timeseries.csv"))
@@ -253,7 +299,7 @@ fn a_finished_run_extended_with_duration_equals_the_longer_run() {
     let text = std::fs::read_to_string(ext.join("scene.ron")).unwrap();
     assert!(text.starts_with("// saltus "), "{text}");
     assert!(
-        text.contains("// extended by saltus") && text.contains("time.duration 3 -> 4.5"),
+        text.contains("// time.duration 3 -> 4.5 sqrt(d/g~) by saltus"),
         "{text}"
     );
     assert_eq!(Scene::parse(&text).unwrap(), s);
@@ -264,11 +310,12 @@ fn a_finished_run_extended_with_duration_equals_the_longer_run() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// An output that cannot be written (here the snapshot directory: `snapshots` is a file)
-/// stops the run as failed (exit 1), not unstable, with the reason in status.json; once
-/// the cause is gone, `--resume` continues it to the uninterrupted run's samples. The
-/// missed snapshot is taken at the resumed run's first check, so grains.pvd is not
-/// compared.
+/// An output that cannot be written stops the run as failed (exit 1), not unstable, with
+/// the reason in status.json, and leaves the last complete checkpoint; once the cause is
+/// gone, `--resume` replays from it to exactly the uninterrupted run, snapshots and
+/// records included. The failing output is snapshot 1 (a directory stands where its file
+/// goes) at t0 + 1, where a report is due too: a checkpoint of the state inside that step
+/// would resume with the report one step late.
 #[test]
 fn a_failed_output_leaves_a_resumable_failed_run() {
     let dir = tmp("outfail");
@@ -276,10 +323,10 @@ fn a_failed_output_leaves_a_resumable_failed_run() {
     let (full, part) = (dir.join("full"), dir.join("part"));
     let (c, o, e) = run_scene(&scene, &full, &["--quiet"]);
     assert_eq!(c, 0, "{o}{e}");
-    std::fs::create_dir_all(&part).unwrap();
+    std::fs::create_dir_all(part.join("snapshots/grains_00001.vtp")).unwrap();
     std::fs::copy(full.join("scene.ron"), part.join("scene.ron")).unwrap();
-    std::fs::write(part.join("snapshots"), "not a directory").unwrap();
     let partp = part.to_str().unwrap();
+    let checkpoint = || std::fs::read(part.join("checkpoint.bin")).unwrap();
     let (c, o, e) = saltus(&["run", "--resume", partp, "--quiet"]);
     assert_eq!(c, 1, "{o}{e}");
     assert!(
@@ -294,13 +341,24 @@ fn a_failed_output_leaves_a_resumable_failed_run() {
         status["reason"].as_str().unwrap().contains("snapshot"),
         "{status}"
     );
-    std::fs::remove_file(part.join("snapshots")).unwrap();
+    // the checkpoint left is the run's first (written at its start), not the failed step's
+    let kept = checkpoint();
+    std::fs::remove_dir(part.join("snapshots/grains_00001.vtp")).unwrap();
     let (c, o, e) = saltus(&["run", "--resume", partp, "--quiet"]);
     assert_eq!(c, 0, "{o}{e}");
-    for f in ["timeseries.csv", "profiles.csv", "fluid.csv"] {
+    assert_ne!(kept, checkpoint());
+    for f in ["timeseries.csv", "profiles.csv", "fluid.csv", "grains.pvd"] {
         let a = std::fs::read_to_string(full.join(f)).unwrap();
         assert_eq!(a, std::fs::read_to_string(part.join(f)).unwrap(), "{f}");
     }
+    assert_eq!(
+        error_vs_time_without_wall(&full),
+        error_vs_time_without_wall(&part)
+    );
+    assert!(
+        summary_without_wall(&full) == summary_without_wall(&part),
+        "summary.json differs beyond wall time and provenance"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

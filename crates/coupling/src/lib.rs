@@ -40,7 +40,7 @@ pub use scene::{
 };
 pub use sim::{
     Clock, Control, ErrorRecord, FLIGHT_HEIGHT, FlightSums, FluidPart, Phase, SERIAL_BELOW_GRAINS,
-    Simulation, Stats, StopReason,
+    Simulation, Stats, StopReason, extension_is_exact,
 };
 
 pub use saltus_dem_core::ContactModel;

@@ -157,7 +157,8 @@ impl DragInfo {
 pub struct RunRecord {
     /// Run id.
     pub id: String,
-    /// Summary status: finished, unstable, running (partial outputs).
+    /// Summary status: finished, unstable, running (partial outputs), interrupted (stopped
+    /// resumably), failed (an output could not be written; resumable).
     pub status: String,
     /// Density ratio s.
     pub s: f64,

@@ -188,8 +188,9 @@ pub(super) fn write_scene_file(dir: &Path, scene: &Scene, prov: &Provenance) -> 
     Ok(())
 }
 
-/// Rewrites `dir/scene.ron` with `scene` (its duration raised from `old`): the comment lines
-/// above the scene are kept, a line recording the extension is added below them.
+/// Rewrites `dir/scene.ron` with `scene` (its duration changed from `old`, by `--duration`):
+/// the comment lines above the scene are kept, a line recording the change is added below
+/// them.
 pub(super) fn rewrite_scene_duration(
     dir: &Path,
     scene: &Scene,
@@ -206,8 +207,8 @@ pub(super) fn rewrite_scene_duration(
         .map(|l| format!("{l}\n"))
         .collect();
     header.push_str(&format!(
-        "// extended by saltus {} (git {}): time.duration {old} -> {} sqrt(d/g~), {}\n",
-        prov.version, prov.git, scene.time.duration, prov.command
+        "// time.duration {old} -> {} sqrt(d/g~) by saltus {} (git {}): {}\n",
+        scene.time.duration, prov.version, prov.git, prov.command
     ));
     saltus_units::fs::write_atomic(&path, format!("{header}{}\n", scene.to_ron()).as_bytes())?;
     Ok(())

@@ -134,12 +134,14 @@ fn read_scene(path: &Path) -> Result<Scene> {
 enum Plan {
     /// A new run in `dir` (scene.ron written with provenance).
     Fresh { scene: Scene, base: PathBuf },
-    /// Continue from `dir/checkpoint.bin`; `extended_from`: scene.ron's duration before
-    /// --duration raised it (scene.ron is rewritten once the checkpoint has been read).
+    /// Continue from `dir/checkpoint.bin`; `extended_from`: the checkpoint's duration when
+    /// `scene`'s is longer; `rewrite_scene`: scene.ron's duration, if it is to get
+    /// `scene`'s (--duration).
     Resume {
         scene: Scene,
         checkpoint: Vec<u8>,
         extended_from: Option<f64>,
+        rewrite_scene: Option<f64>,
     },
     /// Start from `dir/scene.ron` (left as it is), continuing a bed preparation if
     /// `dir/bed_checkpoint.bin` exists.
@@ -173,14 +175,14 @@ pub fn run(args: &RunArgs) -> Result<i32> {
                     dir.display()
                 );
             }
+            if let Some(d) = args.duration
+                && !(d.is_finite() && d > 0.0)
+            {
+                bail!("--duration {d}: must be a finite averaging duration > 0 in sqrt(d/g~)");
+            }
             let recorded = recorded_state(dir);
-            let extending_finished = args.duration.is_some()
-                && recorded
-                    .as_ref()
-                    .is_some_and(|(state, _)| state == "finished");
             if let Some((state, _)) = &recorded
-                && (state == "finished" || state == "unstable")
-                && !extending_finished
+                && (state == "unstable" || (state == "finished" && args.duration.is_none()))
             {
                 eprintln!("{}: already {state}; nothing to do", dir.display());
                 return Ok(if state == "finished" {
@@ -189,6 +191,7 @@ pub fn run(args: &RunArgs) -> Result<i32> {
                     EXIT_UNSTABLE
                 });
             }
+            let finished = recorded.as_ref().is_some_and(|(s, _)| s == "finished");
             let scene_path = dir.join("scene.ron");
             if !scene_path.exists() {
                 bail!(
@@ -202,32 +205,35 @@ pub fn run(args: &RunArgs) -> Result<i32> {
             {
                 check_not_running(dir, v, &scene)?;
             }
-            let extended_from = match args.duration {
-                None => None,
-                Some(d) => extension(d, &scene, dir)?,
-            };
-            if let Some(old) = extended_from {
-                scene.time.duration = args.duration.unwrap_or(old);
-            } else if extending_finished {
-                eprintln!(
-                    "{}: already finished with time.duration {}; nothing to do",
-                    dir.display(),
-                    scene.time.duration
-                );
-                return Ok(EXIT_FINISHED);
-            }
             let ck = dir.join("checkpoint.bin");
             let plan = if ck.exists() {
                 let checkpoint =
                     std::fs::read(&ck).with_context(|| format!("reading {}", ck.display()))?;
+                // the checkpoint's own duration (its scene may differ from scene.ron there
+                // and nowhere else), read here so that a refused resume writes nothing
+                let (_, saved) =
+                    saltus_coupling::checkpoint::read_for_extension(&checkpoint, &scene)
+                        .with_context(|| format!("reading {}", ck.display()))?;
+                let target = args.duration.unwrap_or(scene.time.duration);
+                check_extension(target, saved, &scene, dir, args.duration.is_some())?;
+                if finished && target == saved {
+                    eprintln!(
+                        "{}: already finished with time.duration {saved}; nothing to do",
+                        dir.display()
+                    );
+                    return Ok(EXIT_FINISHED);
+                }
+                let rewrite_scene = (scene.time.duration != target).then_some(scene.time.duration);
+                scene.time.duration = target;
                 Plan::Resume {
                     scene,
                     checkpoint,
-                    extended_from,
+                    extended_from: (target > saved).then_some(saved),
+                    rewrite_scene,
                 }
-            } else if extended_from.is_some() {
+            } else if args.duration.is_some() {
                 bail!(
-                    "--duration: {} has no checkpoint.bin to extend; resume it without --duration (or edit time.duration in its scene.ron)",
+                    "--duration: {} has no checkpoint.bin yet (its run has not begun); resume it without --duration, then extend it",
                     dir.display()
                 );
             } else {
@@ -293,30 +299,37 @@ pub fn run(args: &RunArgs) -> Result<i32> {
     }
 }
 
-/// Checks `--duration d` against the run's scene: `Some(old duration)` if it extends the
-/// run, `None` if it equals the recorded one; an error (before anything is written) if it is
-/// not a duration, shorter than the run's, or the scene stops at a target error.
-fn extension(d: f64, scene: &Scene, dir: &Path) -> Result<Option<f64>> {
-    let old = scene.time.duration;
-    if !(d.is_finite() && d > 0.0) {
-        bail!("--duration {d}: must be a finite averaging duration > 0 in sqrt(d/g~)");
-    }
-    if d < old {
-        bail!(
-            "--duration {d}: shorter than the run's time.duration {old} sqrt(d/g~) in {}; a run can be extended, not shortened",
+/// Checks the duration a resumed run is to reach, `target` (from `--duration` if
+/// `from_flag`, else scene.ron's), against its checkpoint's `saved` duration: an error,
+/// before anything is written, if it is shorter, or longer for a scene with a target error.
+fn check_extension(
+    target: f64,
+    saved: f64,
+    scene: &Scene,
+    dir: &Path,
+    from_flag: bool,
+) -> Result<()> {
+    let what = if from_flag {
+        format!("--duration {target}")
+    } else {
+        format!(
+            "time.duration {target} in {}",
             dir.join("scene.ron").display()
+        )
+    };
+    if target < saved {
+        bail!(
+            "{what}: shorter than the run's time.duration {saved} sqrt(d/g~) (its checkpoint's); a run can be extended, not shortened"
         );
     }
-    if d == old {
-        return Ok(None);
-    }
-    if let Some(e) = scene.time.target_error {
+    if target > saved
+        && let Some(e) = scene.time.target_error
+    {
         bail!(
-            "--duration {d}: the run's scene stops at a target error of Q ({e}); a run with time.target_error cannot be extended (remove it from {} to run a fixed duration)",
-            dir.join("scene.ron").display()
+            "{what}: the run stops at a target error of Q (time.target_error = {e}); a run with a target error cannot be extended (its stopping test would have to be replayed at the old end)"
         );
     }
-    Ok(Some(old))
+    Ok(())
 }
 
 /// Bed preparation: progress, checkpoints (bed_checkpoint.bin), status, signals.
@@ -368,6 +381,7 @@ fn execute(
             scene,
             checkpoint,
             extended_from,
+            rewrite_scene,
         } => {
             let what = match extended_from {
                 Some(old) => format!(
@@ -376,18 +390,30 @@ fn execute(
                 ),
                 None => "resuming from checkpoint.bin".to_string(),
             };
-            status.write("running", &what, f64::NAN)?;
-            if !quiet {
-                eprintln!("{what}: {} in {}", scene.name, dir.display());
-            }
-            // the checkpoint's scene may have a shorter duration than scene.ron's: an
-            // extension (--duration, or one interrupted before its first checkpoint)
+            // the checkpoint's scene may have a shorter duration than `scene`: an extension
+            // (--duration, a longer time.duration in scene.ron, or an extension interrupted
+            // before its first checkpoint)
             let mut sim =
                 saltus_coupling::resume_extended(scene.clone(), &checkpoint, args.threads)
                     .with_context(|| {
                         format!("resuming from {}", dir.join("checkpoint.bin").display())
                     })?;
+            status.write("running", &what, f64::NAN)?;
+            if !quiet {
+                eprintln!("{what}: {} in {}", scene.name, dir.display());
+            }
             if let Some(old) = extended_from {
+                let r = sim.report();
+                if r.time >= r.t_average + old - 0.5 * r.dt
+                    && !saltus_coupling::extension_is_exact(&scene.time, old)
+                {
+                    eprintln!(
+                        "note: the old time.duration {old} is not a whole number of time.sample_every = {}: the extended run is the longer run's physics, but an event due just after the old end may fire a step early, so its bits may differ from a run started with time.duration {}",
+                        scene.time.sample_every, scene.time.duration
+                    );
+                }
+            }
+            if let Some(old) = rewrite_scene {
                 rewrite_scene_duration(dir, &scene, old, &prov)?;
             }
             sim.set_wall_start(started);
@@ -487,8 +513,15 @@ fn execute(
     }
     let report = sim.report();
     // the final checkpoint lets a finished run be extended or inspected
-    let finals = write_bytes(&dir.join("checkpoint.bin"), &sim.checkpoint_bytes())
-        .and_then(|()| write_all(dir, &report, &stop, &prov));
+    // except after a failed output: the loop stopped inside a step, and the last complete
+    // checkpoint.bin (writes are atomic) is the one to resume from, so that the resumed run
+    // replays that step whole (the missed output included)
+    let finals = if matches!(stop, StopReason::OutputFailed(_)) {
+        write_all(dir, &report, &stop, &prov)
+    } else {
+        write_bytes(&dir.join("checkpoint.bin"), &sim.checkpoint_bytes())
+            .and_then(|()| write_all(dir, &report, &stop, &prov))
+    };
     match (finals, &stop) {
         (Ok(notes), _) => {
             for note in notes {
@@ -496,10 +529,9 @@ fn execute(
             }
         }
         // the run already stopped because an output failed: say so, not the second failure
-        // (atomic writes leave the last complete checkpoint.bin in place)
-        (Err(e), StopReason::OutputFailed(_)) => eprintln!(
-            "note: the final checkpoint and outputs could not be written either ({e}); the run resumes from the last checkpoint.bin written"
-        ),
+        (Err(e), StopReason::OutputFailed(_)) => {
+            eprintln!("note: the other outputs could not be written either ({e})")
+        }
         (Err(e), _) => return Err(e.into()),
     }
     print_summary(&report, &stop, dir);

@@ -182,13 +182,20 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
 
     /// Resumes a run from a checkpoint of the same scene with a longer averaging duration:
     /// `scene` is the run's scene with `time.duration` raised (the checkpoint's scene may
-    /// differ from it there and nowhere else). The run continues exactly as if it had been
-    /// started with the longer duration, also from the checkpoint written when it finished
-    /// (bitwise: the same state, samples and statistics blocks; `tests/coupled.rs`
-    /// `a_finished_run_extended_is_bitwise_the_longer_run`). Refused with a longer duration
-    /// than the checkpoint's only: for a shorter one, for a run that stopped at its
-    /// target error, and for a scene with a target error (whose stopping test the
-    /// extension would have to replay at the old end).
+    /// differ from it there and nowhere else). The run continues as if it had been started
+    /// with the longer duration, also from the checkpoint written when it finished.
+    ///
+    /// From a checkpoint written before the old end this is bitwise the longer run. From
+    /// one written at the old end it is bitwise the longer run when the old end is one of
+    /// that run's stops of the loop, which [`extension_is_exact`] checks (the old duration
+    /// a multiple of `time.sample_every`, so that the old end is a sample time;
+    /// `tests/coupled.rs` `a_finished_run_extended_is_bitwise_the_longer_run`). Otherwise
+    /// the old end adds a stop the longer run did not make, and an event (sample, report)
+    /// due within half a step after it fires one step early: the same physics, other bits.
+    ///
+    /// Refused: a shorter duration, a run that stopped at its target error, and any scene
+    /// with a target error (whose stopping test the extension would have to replay at the
+    /// old end; a changed `target_error` is a different scene).
     pub fn resume_extended(
         scene: Scene,
         law: D,
@@ -213,7 +220,7 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
             return Err(CouplingError::Invalid {
                 field: "time.target_error",
                 value: scene.time.target_error.unwrap_or(f64::NAN),
-                allowed: "a run with a target error cannot be extended (its stopping test would have to be replayed); remove target_error from scene.ron first",
+                allowed: "a run with a target error cannot be extended (its stopping test would have to be replayed at the old end)",
             });
         }
         let mut sim = Self::from_checkpoint(scene, law, contact, closure, ck, threads)?;
@@ -225,34 +232,35 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
 
     /// Moves the end of the run to `t_average + time.duration` (bitwise the value a run
     /// started with that duration computes, `t0 + spin_up + duration`) and, if the
-    /// checkpoint was the one written when the run reached its old end, undoes what ending
-    /// changed: the phase goes back to averaging, and the statistics block that the report
-    /// at the old end would have opened (had the run gone on) is opened now.
+    /// checkpoint was written at the old end, undoes what ending changed: the phase goes
+    /// back to averaging, and the statistics block that the report at the old end would
+    /// have opened (had the run gone on) is opened now.
     fn extend_clock(&mut self) -> Result<(), CouplingError> {
         let dt = self.dem.dt();
         let t = self.dem.time();
         let t_end = self.clock.t_average + self.scene.time.duration;
-        if self.clock.phase == Phase::Done {
-            if t < self.clock.t_end - 0.5 * dt {
-                return Err(CouplingError::Invalid {
-                    field: "checkpoint",
-                    value: t,
-                    allowed: "the run stopped at its target error before its end; it cannot be extended",
-                });
-            }
-            if t < t_end - 0.5 * dt {
-                self.clock.phase = Phase::Averaging;
-                // the run loop opens the next block at a report during averaging unless the
-                // run ends there
-                if self.stats.records.last().is_some_and(|r| r.time == t)
-                    && self
-                        .stats
-                        .blocks
-                        .last()
-                        .is_some_and(|b| b.profile.samples > 0)
-                {
-                    self.stats.start_block(t);
-                }
+        let at_old_end = t >= self.clock.t_end - 0.5 * dt;
+        if self.clock.phase == Phase::Done && !at_old_end {
+            return Err(CouplingError::Invalid {
+                field: "checkpoint",
+                value: t,
+                allowed: "the run stopped at its target error before its end; it cannot be extended",
+            });
+        }
+        // at the old end: the checkpoint the run wrote when it ended, or (older binaries)
+        // one written at its last step before the end was decided
+        if at_old_end && t < t_end - 0.5 * dt {
+            self.clock.phase = Phase::Averaging;
+            // the run loop opens the next block at a report during averaging unless the
+            // run ends there
+            if self.stats.records.last().is_some_and(|r| r.time == t)
+                && self
+                    .stats
+                    .blocks
+                    .last()
+                    .is_some_and(|b| b.profile.samples > 0)
+            {
+                self.stats.start_block(t);
             }
         }
         self.clock.t_end = t_end;
@@ -493,11 +501,15 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
     /// `ctl` (checkpoint, snapshot) with [`StopReason::OutputFailed`]; the state so far stays
     /// available for output.
     pub fn run(&mut self, ctl: &mut dyn Control) -> StopReason {
-        if self.clock.phase == Phase::Done {
-            // resumed from the checkpoint written when the run ended: nothing is left to do
-            // (a step here would make the resumed run differ from the uninterrupted one)
-            let dt = self.dem.dt();
-            return if self.dem.time() >= self.clock.t_end - 0.5 * dt {
+        let dt = self.dem.dt();
+        let at_end = self.dem.time() >= self.clock.t_end - 0.5 * dt;
+        if self.clock.phase == Phase::Done || at_end {
+            // resumed from a checkpoint written when the run ended (or, by binaries before
+            // the end was decided ahead of the checkpoint, at its last step): nothing is
+            // left to do (a step here would make the resumed run differ from the
+            // uninterrupted one)
+            self.clock.phase = Phase::Done;
+            return if at_end {
                 StopReason::Duration
             } else {
                 StopReason::TargetError
@@ -594,6 +606,29 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
                 ctl.report(&rec, self.clock.phase, self.clock.t_end);
                 self.clock.next_report += report_every;
             }
+            // the end and the target error are decided before a checkpoint due at this step
+            // is written, so that such a checkpoint carries the ended phase: resumed from it,
+            // the run ends at once, as from the final checkpoint, instead of taking a step
+            // more (and skipping the target test of this report)
+            let ended = if t >= self.clock.t_end - 0.5 * dt {
+                Some(StopReason::Duration)
+            } else if let (Some(tgt), true) = (target, reported && self.stats.q.len() >= 50)
+                // the target error counts only once Q is stationary, over the part kept
+                // (checked at the reports, where the window gains a block)
+                && let Some(st) = self.stationarity()
+                && st.detection.stationary
+                && st.samples_kept >= 50
+                && st.q.1.is_finite()
+                && st.q.0 != 0.0
+                && (st.q.1 / st.q.0).abs() < tgt
+            {
+                Some(StopReason::TargetError)
+            } else {
+                None
+            };
+            if ended.is_some() {
+                self.clock.phase = Phase::Done;
+            }
             // a checkpoint may fall between two fluid updates: it carries the fluid's phase
             // and the grains' drag impulse accumulated since the last update (in the DEM
             // state). (Waiting for an update boundary here, as before, let the wall-clock
@@ -614,22 +649,8 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
                     return Ok(output_failed("checkpoint", &e, t));
                 }
             }
-            if t >= self.clock.t_end - 0.5 * dt {
-                self.clock.phase = Phase::Done;
-                return Ok(StopReason::Duration);
-            }
-            // the target error counts only once Q is stationary, over the part kept (checked at
-            // the reports, where the window gains a block)
-            if let (Some(tgt), true) = (target, reported && self.stats.q.len() >= 50)
-                && let Some(st) = self.stationarity()
-                && st.detection.stationary
-                && st.samples_kept >= 50
-                && st.q.1.is_finite()
-                && st.q.0 != 0.0
-                && (st.q.1 / st.q.0).abs() < tgt
-            {
-                self.clock.phase = Phase::Done;
-                return Ok(StopReason::TargetError);
+            if let Some(stop) = ended {
+                return Ok(stop);
             }
             // the wall-clock limit applies per invocation (a resumed run gets it afresh)
             if max_wall.is_some_and(|w| self.wall_start.elapsed().as_secs_f64() >= w) {
@@ -717,4 +738,13 @@ fn output_failed(what: &str, e: &CouplingError, t: f64) -> StopReason {
     StopReason::OutputFailed(format!(
         "writing a {what} failed at t = {t:.4} sqrt(d/g~): {e}"
     ))
+}
+
+/// Whether extending a run that reached the end of its `old_duration` (√(d/g̃)) is bitwise
+/// the run started with the longer duration of `time` ([`Simulation::resume_extended`]):
+/// when `old_duration` is a whole number of `time.sample_every`, the old end is a sample
+/// time, where the longer run's loop stops too.
+pub fn extension_is_exact(time: &crate::scene::TimeSpec, old_duration: f64) -> bool {
+    let k = old_duration / time.sample_every;
+    (k - k.round()).abs() <= 1e-9 * k.abs().max(1.0)
 }
