@@ -4,7 +4,9 @@
 use std::path::{Path, PathBuf};
 
 use saltus::coupling::output::RunReport;
-use saltus::coupling::{Control, CouplingError, Scene, StopReason, build, resume, resume_extended};
+use saltus::coupling::{
+    Control, CouplingError, Scene, StopReason, build, extension_is_exact, resume, resume_extended,
+};
 use saltus::dem::{ContactChoice, Tangential};
 use saltus::fluid::{LawOfTheWall, MixingLengthDamped};
 
@@ -197,6 +199,44 @@ fn a_finished_run_extended_is_bitwise_the_longer_run() {
     assert!(e.to_string().contains("different scene"), "{e}");
     let e = resume(long, &finished, None).err().expect("plain resume");
     assert!(e.to_string().contains("different scene"), "{e}");
+}
+
+/// A run that stops at its target error writes a checkpoint due at that step only after
+/// deciding to stop, so the checkpoint carries the ended phase: resumed from it, the run
+/// stops at once with the same state (before, it took a step more and tested the target
+/// again only at the next report). `extension_is_exact` says when extending a finished
+/// run is bitwise: its old duration a whole number of sampling intervals.
+#[test]
+fn a_checkpoint_at_the_target_error_stop_resumes_stopped() {
+    let mut scene = small_saltation();
+    scene.time.sample_every = 0.02;
+    scene.time.duration = 12.0;
+    scene.outputs.report_every = 0.25;
+    scene.outputs.checkpoint_every_time = None;
+    scene.time.target_error = Some(10.0);
+    let here = Path::new(".");
+    let mut a = build(scene.clone(), here, Some(1), |_, _| {}).unwrap();
+    let mut always = Keep {
+        always_due: true,
+        ..Keep::default()
+    };
+    assert_eq!(a.run(&mut always), StopReason::TargetError);
+    let ra = a.report();
+    assert!(
+        ra.time < ra.t_average + scene.time.duration - 0.5,
+        "{}",
+        ra.time
+    );
+    let (t, last) = always.kept.last().unwrap().clone();
+    assert_eq!(t, ra.time);
+    let mut b = resume(scene.clone(), &last, None).unwrap();
+    assert_eq!(b.run(&mut ()), StopReason::TargetError);
+    assert_eq!(b.report().steps, ra.steps);
+    assert_eq!(b.state_hash(), a.state_hash());
+    let mut t = scene.time.clone();
+    t.sample_every = 0.25;
+    assert!(extension_is_exact(&t, 300.0) && extension_is_exact(&t, 3.0));
+    assert!(!extension_is_exact(&t, 3.1) && !extension_is_exact(&t, 300.0 - 1e-4));
 }
 
 /// A checkpoint the caller fails to write (a full disk) stops the run with

@@ -310,6 +310,90 @@ fn a_finished_run_extended_with_duration_equals_the_longer_run() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// An unfinished run (stopped by --until) is extended by --duration too, bitwise; a longer
+/// time.duration edited into its scene.ron is refused without touching the run (it is
+/// not an extension); a checkpoint that cannot be read fails the run; a finished run whose
+/// old duration is not a whole number of samples gets the note that its extension may
+/// differ in the last bits.
+#[test]
+fn unfinished_runs_extend_and_edited_durations_are_refused() {
+    let dir = tmp("extend2");
+    let mut s = small_scene();
+    let scene = write_scene(&dir, &s);
+    s.time.duration = 4.5;
+    let longer = dir.join("longer.ron");
+    std::fs::write(&longer, s.to_ron()).unwrap();
+    let (part, full) = (dir.join("part"), dir.join("full"));
+    let (c, o, e) = run_scene(&longer, &full, &["--quiet"]);
+    assert_eq!(c, 0, "{o}{e}");
+    let (c, o, e) = run_scene(&scene, &part, &["--quiet", "--until", "12.2"]);
+    assert_eq!(c, 4, "{o}{e}");
+    let partp = part.to_str().unwrap();
+    let state = |d: &Path| -> String {
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("status.json")).unwrap()).unwrap();
+        v["state"].as_str().unwrap().to_string()
+    };
+    let ron = part.join("scene.ron");
+    let original = std::fs::read_to_string(&ron).unwrap();
+    assert!(original.contains("duration: 3.0"), "{original}");
+    std::fs::write(&ron, original.replace("duration: 3.0", "duration: 4.5")).unwrap();
+    let (c, _, e) = saltus(&["run", "--resume", partp, "--quiet"]);
+    assert_eq!(c, 1, "{e}");
+    assert!(
+        e.contains("time.duration 4.5 is longer than its checkpoint's 3 sqrt(d/g~)")
+            && e.contains("--duration 4.5"),
+        "{e}"
+    );
+    assert_eq!(state(&part), "interrupted");
+    std::fs::write(&ron, &original).unwrap();
+    // extended under --quiet: said anyway
+    let (c, o, e) = saltus(&["run", "--resume", partp, "--duration", "4.5", "--quiet"]);
+    assert_eq!(c, 0, "{o}{e}");
+    assert!(e.contains("extending time.duration from 3 to 4.5"), "{e}");
+    for f in ["timeseries.csv", "profiles.csv", "fluid.csv", "grains.pvd"] {
+        let a = std::fs::read_to_string(full.join(f)).unwrap();
+        assert_eq!(a, std::fs::read_to_string(part.join(f)).unwrap(), "{f}");
+    }
+    assert_eq!(
+        error_vs_time_without_wall(&full),
+        error_vs_time_without_wall(&part)
+    );
+    // a finished run of 3.1 (not a whole number of samples of 0.25) gets the note
+    let mut odd = small_scene();
+    odd.time.duration = 3.1;
+    let odd_scene = dir.join("odd.ron");
+    std::fs::write(&odd_scene, odd.to_ron()).unwrap();
+    let oddd = dir.join("odd");
+    let (c, o, e) = run_scene(&odd_scene, &oddd, &["--quiet"]);
+    assert_eq!(c, 0, "{o}{e}");
+    let oddp = oddd.to_str().unwrap();
+    let (c, o, e) = saltus(&["run", "--resume", oddp, "--duration", "3.5", "--quiet"]);
+    assert_eq!(c, 0, "{o}{e}");
+    assert!(
+        e.contains(
+            "note: the old time.duration 3.1 is not a whole number of time.sample_every = 0.25"
+        ),
+        "{e}"
+    );
+    // a truncated checkpoint of an unfinished run: the resume fails, and says so in
+    // status.json
+    let (c, o, e) = run_scene(&scene, &dir.join("cut"), &["--quiet", "--until", "12.2"]);
+    assert_eq!(c, 4, "{o}{e}");
+    let ck = dir.join("cut/checkpoint.bin");
+    let bytes = std::fs::read(&ck).unwrap();
+    std::fs::write(&ck, &bytes[..300]).unwrap();
+    let (c, _, e) = saltus(&[
+        "run",
+        "--resume",
+        dir.join("cut").to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(c, 1, "{e}");
+    assert_eq!(state(&dir.join("cut")), "failed");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// An output that cannot be written stops the run as failed (exit 1), not unstable, with
 /// the reason in status.json, and leaves the last complete checkpoint; once the cause is
 /// gone, `--resume` replays from it to exactly the uninterrupted run, snapshots and
@@ -326,7 +410,6 @@ fn a_failed_output_leaves_a_resumable_failed_run() {
     std::fs::create_dir_all(part.join("snapshots/grains_00001.vtp")).unwrap();
     std::fs::copy(full.join("scene.ron"), part.join("scene.ron")).unwrap();
     let partp = part.to_str().unwrap();
-    let checkpoint = || std::fs::read(part.join("checkpoint.bin")).unwrap();
     let (c, o, e) = saltus(&["run", "--resume", partp, "--quiet"]);
     assert_eq!(c, 1, "{o}{e}");
     assert!(
@@ -341,12 +424,9 @@ fn a_failed_output_leaves_a_resumable_failed_run() {
         status["reason"].as_str().unwrap().contains("snapshot"),
         "{status}"
     );
-    // the checkpoint left is the run's first (written at its start), not the failed step's
-    let kept = checkpoint();
     std::fs::remove_dir(part.join("snapshots/grains_00001.vtp")).unwrap();
     let (c, o, e) = saltus(&["run", "--resume", partp, "--quiet"]);
     assert_eq!(c, 0, "{o}{e}");
-    assert_ne!(kept, checkpoint());
     for f in ["timeseries.csv", "profiles.csv", "fluid.csv", "grains.pvd"] {
         let a = std::fs::read_to_string(full.join(f)).unwrap();
         assert_eq!(a, std::fs::read_to_string(part.join(f)).unwrap(), "{f}");

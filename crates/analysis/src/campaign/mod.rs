@@ -158,7 +158,8 @@ pub struct RunRecord {
     /// Run id.
     pub id: String,
     /// Summary status: finished, unstable, running (partial outputs), interrupted (stopped
-    /// resumably), failed (an output could not be written; resumable).
+    /// resumably), failed (an error stopped it, e.g. an output it could not write; its
+    /// outputs are those of its last checkpoint).
     pub status: String,
     /// Density ratio s.
     pub s: f64,

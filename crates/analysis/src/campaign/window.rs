@@ -221,8 +221,10 @@ impl RunRecord {
 
     /// Whether this run was re-averaged over a common window ([`RunRecord::rewindow`], which
     /// requires the window covered) and stopped after it or is still going: then its status
-    /// (interrupted, running, or failed: an output it could not write stopped it, and it
-    /// resumes) does not keep it out of the analysis. An unstable run is never used.
+    /// (interrupted, running, or failed: an error stopped it, e.g. an output it could not
+    /// write, and its series is that of its last checkpoint) does not keep it out of the
+    /// analysis, since the window's coverage is checked against that series. An unstable
+    /// run is never used.
     pub fn covers_its_window(&self) -> bool {
         self.window.is_some()
             && matches!(self.status.as_str(), "interrupted" | "running" | "failed")

@@ -59,13 +59,14 @@ pub struct RunArgs {
     pub force: bool,
     /// Continue the run in this directory: from its checkpoint, else (only scene.ron, maybe
     /// a bed-preparation checkpoint) from its scene.ron; nothing to do if it finished
-    /// (unless --duration extends it). A scene.ron whose time.duration is longer than the
-    /// checkpoint's continues that extension.
+    /// (unless --duration extends it). An extension stopped before its first checkpoint
+    /// (scene.ron records it) continues.
     #[arg(long, conflicts_with_all = ["scene", "out", "force"])]
     pub resume: Option<PathBuf>,
     /// With --resume: extend the run's averaging to this duration (sqrt(d/g~); at least
-    /// the run's time.duration), also a finished run. scene.ron records the new duration;
-    /// the run goes on bitwise as if it had been started with it.
+    /// its checkpoint's time.duration), also a finished run. scene.ron records the new
+    /// duration; the run goes on as if it had been started with it (bitwise, unless a
+    /// note says otherwise: README, "Run directories, exit codes and resuming").
     #[arg(long, requires = "resume")]
     pub duration: Option<f64>,
     /// Worker threads (default: all cores from 513 grains, i.e. two grain chunks of 512;
@@ -207,15 +208,46 @@ pub fn run(args: &RunArgs) -> Result<i32> {
             }
             let ck = dir.join("checkpoint.bin");
             let plan = if ck.exists() {
-                let checkpoint =
-                    std::fs::read(&ck).with_context(|| format!("reading {}", ck.display()))?;
+                // a checkpoint that cannot be read, or that belongs to another scene, fails
+                // the run (recorded in status.json, as a failed resume always was), unless
+                // it finished: that record stays
+                let fail = |e: anyhow::Error| -> anyhow::Error {
+                    if !finished {
+                        let _ = Status::new(dir).write("failed", &format!("{e:#}"), f64::NAN);
+                    }
+                    e
+                };
+                let checkpoint = std::fs::read(&ck)
+                    .with_context(|| format!("reading {}", ck.display()))
+                    .map_err(fail)?;
                 // the checkpoint's own duration (its scene may differ from scene.ron there
-                // and nowhere else), read here so that a refused resume writes nothing
+                // and nowhere else), read before anything is written
                 let (_, saved) =
                     saltus_coupling::checkpoint::read_for_extension(&checkpoint, &scene)
-                        .with_context(|| format!("reading {}", ck.display()))?;
+                        .with_context(|| format!("reading {}", ck.display()))
+                        .map_err(fail)?;
+                // without --duration, scene.ron may carry a longer duration only as the
+                // record of an extension that stopped before its first checkpoint
+                if args.duration.is_none() && scene.time.duration > saved {
+                    let text = std::fs::read_to_string(&scene_path)
+                        .with_context(|| format!("reading {}", scene_path.display()))?;
+                    let mark = format!(
+                        "// time.duration {saved} -> {} sqrt(d/g~) by saltus",
+                        scene.time.duration
+                    );
+                    if !text.lines().any(|l| l.starts_with(&mark)) {
+                        bail!(
+                            "{}: time.duration {} is longer than its checkpoint's {saved} sqrt(d/g~); to extend the run, use `saltus run --resume {} --duration {}`",
+                            scene_path.display(),
+                            scene.time.duration,
+                            dir.display(),
+                            scene.time.duration
+                        );
+                    }
+                }
                 let target = args.duration.unwrap_or(scene.time.duration);
-                check_extension(target, saved, &scene, dir, args.duration.is_some())?;
+                check_extension(target, saved, &scene, dir, args.duration.is_some())
+                    .map_err(|e| if args.duration.is_some() { e } else { fail(e) })?;
                 if finished && target == saved {
                     eprintln!(
                         "{}: already finished with time.duration {saved}; nothing to do",
@@ -233,7 +265,7 @@ pub fn run(args: &RunArgs) -> Result<i32> {
                 }
             } else if args.duration.is_some() {
                 bail!(
-                    "--duration: {} has no checkpoint.bin yet (its run has not begun); resume it without --duration, then extend it",
+                    "--duration: {} has no checkpoint.bin to extend (a run that has not begun: resume it without --duration, then extend it)",
                     dir.display()
                 );
             } else {
@@ -399,7 +431,8 @@ fn execute(
                         format!("resuming from {}", dir.join("checkpoint.bin").display())
                     })?;
             status.write("running", &what, f64::NAN)?;
-            if !quiet {
+            // an extension is said also under --quiet (campaigns run quietly)
+            if !quiet || extended_from.is_some() {
                 eprintln!("{what}: {} in {}", scene.name, dir.display());
             }
             if let Some(old) = extended_from {

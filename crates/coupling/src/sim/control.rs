@@ -80,8 +80,9 @@ pub enum StopReason {
     /// Numerical instability (what, where, when).
     Unstable(String),
     /// An output written through [`Control`] (a checkpoint or a snapshot) failed, e.g. a
-    /// full disk: not an instability. The state is intact and the run can be resumed from
-    /// its last checkpoint once the cause is fixed.
+    /// full disk: not an instability. The run stopped inside a step of its loop, so the
+    /// simulation's own state is not a point to resume from; resume from the last
+    /// checkpoint the `Control` wrote, once the cause is fixed.
     OutputFailed(String),
 }
 
