@@ -491,5 +491,17 @@ fn bad_scenes_give_one_line_errors() {
     let (code, _, err) = saltus(&["run", dir.join("missing.ron").to_str().unwrap()]);
     assert_ne!(code, 0);
     assert!(err.contains("missing.ron"), "{err}");
+    // a thread count out of range is refused, not built (10^5 threads busied a core for
+    // minutes) and not read as "one per core" (0)
+    let small = write_scene(&dir, &small_scene());
+    for n in ["0", "100000"] {
+        let out = dir.join(format!("t{n}"));
+        let (code, _, err) = run_scene(&small, &out, &["--quiet", "--threads", n]);
+        assert_eq!(code, 1, "{err}");
+        assert!(
+            err.contains(&format!("{n} threads asked: allowed 1 to 1024")),
+            "{err}"
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -28,7 +28,7 @@ pub use grains::Grains;
 pub use sim::stats;
 pub use sim::{
     ContactStats, Dem, DemParams, DemState, Diagnostics, ExternalForce, FLOW_BLOCK, Flow,
-    FlowLanes, FlowOut, Fnv, GRAIN_CHUNK, GrainRef, Gravity, LinearDamping,
+    FlowLanes, FlowOut, Fnv, GRAIN_CHUNK, GrainRef, Gravity, LinearDamping, MAX_THREADS,
 };
 
 /// Errors of the DEM.

@@ -43,6 +43,10 @@ pub const GRAIN_CHUNK: usize = 512;
 /// it was serial with the earlier limit of 4).
 const MIN_PARALLEL_CHUNKS: usize = 2;
 
+/// The most threads a [`Dem`] runs on ([`Dem::with_threads`]): far above any core count it
+/// pays on (grain chunks of 512), low enough that a typo does not build a pool of 10^5.
+pub const MAX_THREADS: usize = 1024;
+
 /// A quasi-2D DEM of spheres in the x–z plane, periodic in x, with glued bottom grains, an
 /// optional flat bottom wall and a reflective top, generic over the contact model.
 #[derive(Debug)]
@@ -225,9 +229,16 @@ impl<M: ContactModel> Dem<M> {
         })
     }
 
-    /// Runs all parallel work on a dedicated pool of `threads` threads (results are bitwise
-    /// identical for any count).
+    /// Runs all parallel work on a dedicated pool of `threads` threads, 1 to [`MAX_THREADS`]
+    /// (results are bitwise identical for any count).
     pub fn with_threads(mut self, threads: usize) -> Result<Self, DemError> {
+        if !(1..=MAX_THREADS).contains(&threads) {
+            // (rayon reads 0 as "one per core", and builds 10^5 threads if asked)
+            return Err(DemError::Threads(format!(
+                "{threads} threads asked: allowed 1 to {MAX_THREADS} (this machine has {})",
+                std::thread::available_parallelism().map_or(1, |n| n.get())
+            )));
+        }
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
