@@ -12,7 +12,8 @@ saltus_analysis's, not this script's; the script checks that the record averaged
 samples its timeseries.csv holds in the window. The run's own estimate (from its
 detected start of stationarity to its end) and its diagnostics are printed beside it, from
 its summary.json. Per stiffness: the mean of the runs' window means and the spread of the
-seeds over sqrt(n); then Q(t) in bins of W of simulated time from the earliest start of
+seeds over sqrt(n); the differences of each softer stiffness from the stiffest, paired by
+seed, with their mean, standard error, t and Student-t 95 % interval; then Q(t) in bins of W of simulated time from the earliest start of
 averaging, per seed (seeds in ascending order; a bin a run does not cover in full, at its
 start or its end, is left out for it), from its timeseries.csv. Units: Q in
 rho_p d sqrt(g~ d), times in sqrt(d/g~), lengths in d, wall in s. Standard library only.
@@ -200,6 +201,32 @@ def main():
         wall = sum(walls) / len(walls) if len(walls) == len(g) else None
         print(f"| {fmt(k, '.4g')} | {len(g)} | {m:.4f} ± {spread:.4f} | {err:.4f} "
               f"| {fmt(wall, '.0f')} |")
+    # paired by seed (a seed fixes the bed): each other stiffness minus the stiffest
+    ks = sorted({r["k"] for r in rows}, key=lambda k: -(k or 0))
+    by = {(r["k"], r["seed"]): r["q"] for r in rows}
+    if len(ks) > 1:
+        print()
+        print("| k (m g~/d) minus the stiffest, per seed | seeds | differences (seed order) "
+              "| mean ± its standard error (relative to the stiffest's mean) "
+              "| t | 95 % interval (Student t, n - 1 degrees of freedom) |")
+        print("| --- | --- | --- | --- | --- | --- |")
+        for k in ks[1:]:
+            seeds = sorted(s for (kk, s) in by if kk == k and (ks[0], s) in by)
+            d = [by[(k, s)] - by[(ks[0], s)] for s in seeds]
+            base = sum(by[(ks[0], s)] for s in seeds) / len(seeds) if seeds else float("nan")
+            if len(d) < 2:
+                print(f"| {fmt(k, '.4g')} | {len(d)} | - | - | - | - |")
+                continue
+            m = sum(d) / len(d)
+            se = math.sqrt(sum((x - m) ** 2 for x in d) / (len(d) - 1) / len(d))
+            # two-sided 97.5 % quantiles of Student's t for 1..9 degrees of freedom
+            tq = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262]
+            q975 = tq[len(d) - 2] if len(d) - 2 < len(tq) else 1.96
+            pc = lambda x: f"{100 * x / base:+.1f} %"
+            print(f"| {fmt(k, '.4g')} | {len(d)} | {' '.join(f'{x:+.4f}' for x in d)} "
+                  f"| {m:+.4f} ± {se:.4f} ({pc(m)} ± {100 * se / base:.1f} %) "
+                  f"| {m / se if se > 0 else float('nan'):.1f} "
+                  f"| {pc(m - q975 * se)} to {pc(m + q975 * se)} |")
     # Q(t) in bins, per seed (bins a run does not cover in full are left out for it)
     starts = [r["series"][0][0] for r in rows if r["series"]]
     if not starts:
@@ -208,7 +235,6 @@ def main():
     print()
     print(f"Q(t) per seed, in bins of {a.bin:g} from t = {t_start:.1f} (sqrt(d/g~)):")
     print()
-    ks = sorted({r["k"] for r in rows}, key=lambda k: -(k or 0))
     t_last = max(r["series"][-1][0] for r in rows if r["series"])
     edges = []
     lo = t_start
