@@ -206,6 +206,8 @@ struct Resume<'a> {
     scene: Scene,
     bytes: &'a [u8],
     threads: Option<usize>,
+    /// The checkpoint's scene may have a shorter duration ([`Simulation::resume_extended`]).
+    extended: bool,
 }
 
 impl Visit for Resume<'_> {
@@ -216,32 +218,12 @@ impl Visit for Resume<'_> {
         C: ContactModel + Copy + 'static,
         T: TurbulenceClosure + 'static,
     {
-        Ok(Box::new(Simulation::resume(
-            self.scene,
-            drag,
-            contact,
-            closure,
-            self.bytes,
-            self.threads,
-        )?))
-    }
-}
-
-struct ResumeExtended<'a> {
-    scene: Scene,
-    bytes: &'a [u8],
-    threads: Option<usize>,
-}
-
-impl Visit for ResumeExtended<'_> {
-    type Out = Result<Box<dyn Runnable>, CouplingError>;
-    fn visit<D, C, T>(self, drag: D, contact: C, closure: T) -> Self::Out
-    where
-        D: DragLaw + 'static,
-        C: ContactModel + Copy + 'static,
-        T: TurbulenceClosure + 'static,
-    {
-        Ok(Box::new(Simulation::resume_extended(
+        let resume = if self.extended {
+            Simulation::resume_extended
+        } else {
+            Simulation::resume
+        };
+        Ok(Box::new(resume(
             self.scene,
             drag,
             contact,
@@ -305,15 +287,7 @@ pub fn resume(
     bytes: &[u8],
     threads: Option<usize>,
 ) -> Result<Box<dyn Runnable>, CouplingError> {
-    let s = scene.clone();
-    dispatch(
-        &s,
-        Resume {
-            scene,
-            bytes,
-            threads,
-        },
-    )?
+    resume_with(scene, bytes, threads, false)
 }
 
 /// Resumes a scene's run from checkpoint bytes of the same scene with a shorter averaging
@@ -323,13 +297,23 @@ pub fn resume_extended(
     bytes: &[u8],
     threads: Option<usize>,
 ) -> Result<Box<dyn Runnable>, CouplingError> {
+    resume_with(scene, bytes, threads, true)
+}
+
+fn resume_with(
+    scene: Scene,
+    bytes: &[u8],
+    threads: Option<usize>,
+    extended: bool,
+) -> Result<Box<dyn Runnable>, CouplingError> {
     let s = scene.clone();
     dispatch(
         &s,
-        ResumeExtended {
+        Resume {
             scene,
             bytes,
             threads,
+            extended,
         },
     )?
 }
