@@ -264,6 +264,19 @@ fn a_finished_run_extended_with_duration_equals_the_longer_run() {
     assert!(e.contains("--duration NaN: must be a finite"), "{e}");
     let (c, _, e) = saltus(&["run", scene.to_str().unwrap(), "--duration", "5"]);
     assert_eq!(c, 2, "{e}");
+    // a shorter duration edited into scene.ron: the same refusal, naming the file
+    let ron = ext.join("scene.ron");
+    let original = std::fs::read_to_string(&ron).unwrap();
+    assert!(original.contains("duration: 3.0"), "{original}");
+    std::fs::write(&ron, original.replace("duration: 3.0", "duration: 2.0")).unwrap();
+    let (c, _, e) = saltus(&["run", "--resume", extp, "--quiet"]);
+    assert_eq!(c, 1, "{e}");
+    assert!(
+        e.contains("time.duration 2 in ")
+            && e.contains("scene.ron: shorter than the run's time.duration 3"),
+        "{e}"
+    );
+    std::fs::write(&ron, original).unwrap();
     assert_eq!(status(&ext)["state"], "finished");
     assert_eq!(
         std::fs::read_to_string(ext.join("timeseries.csv")).unwrap(),

@@ -177,6 +177,13 @@ pub fn read(bytes: &[u8], scene: &Scene) -> Result<Checkpoint, CouplingError> {
 /// Reads checkpoint bytes of `scene` with possibly a shorter averaging duration: the saved
 /// scene may differ from `scene` in `time.duration` only. Returns the checkpoint and the
 /// saved duration (√(d/g̃)).
+///
+/// Refused with [`CouplingError::Extension`], before the body is read: a `time.duration`
+/// shorter than the checkpoint's (a run can be extended, not shortened), and a longer one
+/// for a scene with a target error (whose stopping test the extension would have to replay
+/// at the old end; a changed `target_error` is a different scene). Every caller that
+/// extends a run ([`crate::Simulation::resume_extended`], the CLI's planning, which refuses
+/// before it writes anything) checks here, in one place.
 pub fn read_for_extension(bytes: &[u8], scene: &Scene) -> Result<(Checkpoint, f64), CouplingError> {
     let path = std::path::Path::new("checkpoint");
     let mut r = BinReader::new(bytes, MAGIC, path)?;
@@ -185,6 +192,27 @@ pub fn read_for_extension(bytes: &[u8], scene: &Scene) -> Result<(Checkpoint, f6
     saved.time.duration = scene.time.duration;
     if &saved != scene {
         return Err(different_scene());
+    }
+    let asked = scene.time.duration;
+    if asked.total_cmp(&duration).is_lt() {
+        return Err(CouplingError::Extension {
+            field: "time.duration",
+            value: asked,
+            allowed: format!(
+                "shorter than the run's time.duration {duration} sqrt(d/g~) (its checkpoint's); a run can be extended, not shortened"
+            ),
+        });
+    }
+    if asked != duration
+        && let Some(e) = scene.time.target_error
+    {
+        return Err(CouplingError::Extension {
+            field: "time.target_error",
+            value: e,
+            allowed: format!(
+                "the run stops at a target error of Q (time.target_error = {e}); a run with a target error cannot be extended (its stopping test would have to be replayed at the old end)"
+            ),
+        });
     }
     Ok((read_body(r)?, duration))
 }

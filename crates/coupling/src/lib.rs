@@ -125,6 +125,18 @@ pub enum CouplingError {
     /// Analysis / output errors.
     #[error(transparent)]
     Analysis(#[from] saltus_analysis::AnalysisError),
+    /// A run's checkpoint cannot be continued to the scene's `time.duration`: it is shorter
+    /// than the checkpoint's, or the scene has a target error
+    /// ([`checkpoint::read_for_extension`]).
+    #[error("the run cannot be extended: {field} = {value}: {allowed}")]
+    Extension {
+        /// Field path (`time.duration` or `time.target_error`).
+        field: &'static str,
+        /// Value given.
+        value: f64,
+        /// Why not, with the checkpoint's duration.
+        allowed: String,
+    },
     /// An instability detected by the run loop.
     #[error("unstable: {0}")]
     Unstable(String),

@@ -13,7 +13,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -220,12 +220,34 @@ pub fn run(args: &RunArgs) -> Result<i32> {
                 let checkpoint = std::fs::read(&ck)
                     .with_context(|| format!("reading {}", ck.display()))
                     .map_err(fail)?;
-                // the checkpoint's own duration (its scene may differ from scene.ron there
-                // and nowhere else), read before anything is written
-                let (_, saved) =
-                    saltus_coupling::checkpoint::read_for_extension(&checkpoint, &scene)
-                        .with_context(|| format!("reading {}", ck.display()))
-                        .map_err(fail)?;
+                // the duration to reach, checked against the checkpoint's own (its scene
+                // may differ from scene.ron there and nowhere else) before anything is
+                // written: a shorter one, or a longer one with a target error, is refused
+                // there (`read_for_extension`); from --duration the refusal leaves the run
+                // as it was, from scene.ron it fails the run
+                let target = args.duration.unwrap_or(scene.time.duration);
+                let mut asked = scene.clone();
+                asked.time.duration = target;
+                let saved =
+                    match saltus_coupling::checkpoint::read_for_extension(&checkpoint, &asked) {
+                        Ok((_, saved)) => saved,
+                        Err(CouplingError::Extension { allowed, .. }) => {
+                            let e = if args.duration.is_some() {
+                                anyhow!("--duration {target}: {allowed}")
+                            } else {
+                                fail(anyhow!(
+                                    "time.duration {target} in {}: {allowed}",
+                                    scene_path.display()
+                                ))
+                            };
+                            return Err(e);
+                        }
+                        Err(e) => {
+                            return Err(fail(
+                                anyhow::Error::new(e).context(format!("reading {}", ck.display())),
+                            ));
+                        }
+                    };
                 // without --duration, scene.ron may carry a longer duration only as the
                 // record of an extension that stopped before its first checkpoint
                 if args.duration.is_none() && scene.time.duration > saved {
@@ -245,9 +267,6 @@ pub fn run(args: &RunArgs) -> Result<i32> {
                         );
                     }
                 }
-                let target = args.duration.unwrap_or(scene.time.duration);
-                check_extension(target, saved, &scene, dir, args.duration.is_some())
-                    .map_err(|e| if args.duration.is_some() { e } else { fail(e) })?;
                 if finished && target == saved {
                     eprintln!(
                         "{}: already finished with time.duration {saved}; nothing to do",
@@ -329,39 +348,6 @@ pub fn run(args: &RunArgs) -> Result<i32> {
             Err(e)
         }
     }
-}
-
-/// Checks the duration a resumed run is to reach, `target` (from `--duration` if
-/// `from_flag`, else scene.ron's), against its checkpoint's `saved` duration: an error,
-/// before anything is written, if it is shorter, or longer for a scene with a target error.
-fn check_extension(
-    target: f64,
-    saved: f64,
-    scene: &Scene,
-    dir: &Path,
-    from_flag: bool,
-) -> Result<()> {
-    let what = if from_flag {
-        format!("--duration {target}")
-    } else {
-        format!(
-            "time.duration {target} in {}",
-            dir.join("scene.ron").display()
-        )
-    };
-    if target < saved {
-        bail!(
-            "{what}: shorter than the run's time.duration {saved} sqrt(d/g~) (its checkpoint's); a run can be extended, not shortened"
-        );
-    }
-    if target > saved
-        && let Some(e) = scene.time.target_error
-    {
-        bail!(
-            "{what}: the run stops at a target error of Q (time.target_error = {e}); a run with a target error cannot be extended (its stopping test would have to be replayed at the old end)"
-        );
-    }
-    Ok(())
 }
 
 /// Bed preparation: progress, checkpoints (bed_checkpoint.bin), status, signals.

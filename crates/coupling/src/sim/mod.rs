@@ -193,9 +193,9 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
     /// the old end adds a stop the longer run did not make, and an event (sample, report)
     /// due within half a step after it fires one step early: the same physics, other bits.
     ///
-    /// Refused: a shorter duration, a run that stopped at its target error, and any scene
-    /// with a target error (whose stopping test the extension would have to replay at the
-    /// old end; a changed `target_error` is a different scene).
+    /// Refused: a shorter duration and any scene with a target error (by
+    /// [`crate::checkpoint::read_for_extension`], as [`CouplingError::Extension`]), and a
+    /// run that stopped at its target error.
     pub fn resume_extended(
         scene: Scene,
         law: D,
@@ -205,24 +205,9 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
         threads: Option<usize>,
     ) -> Result<Self, CouplingError> {
         scene.validate()?;
+        // refuses a shorter duration and a scene with a target error
         let (ck, saved_duration) = crate::checkpoint::read_for_extension(bytes, &scene)?;
         let duration = scene.time.duration;
-        if duration.total_cmp(&saved_duration).is_lt() {
-            return Err(CouplingError::OutOfRange {
-                field: "time.duration",
-                value: duration,
-                allowed: format!(
-                    "a run can be extended, not shortened: at least the checkpoint's {saved_duration} sqrt(d/g~)"
-                ),
-            });
-        }
-        if duration != saved_duration && scene.time.target_error.is_some() {
-            return Err(CouplingError::Invalid {
-                field: "time.target_error",
-                value: scene.time.target_error.unwrap_or(f64::NAN),
-                allowed: "a run with a target error cannot be extended (its stopping test would have to be replayed at the old end)",
-            });
-        }
         let mut sim = Self::from_checkpoint(scene, law, contact, closure, ck, threads)?;
         if duration != saved_duration {
             sim.extend_clock()?;
