@@ -340,15 +340,27 @@ pub fn build<M: ContactModel>(
 
 /// How far each grain may move before the list must be rebuilt.
 ///
-/// Every pair left out of the list had a gap (distance minus radii) above the skin at the
-/// build. Give each grain an allowance a_i with a_i ≤ c_i/2, c_i the smallest gap from grain i
-/// to any grain it has no pair with: then two grains that were not paired can touch only
-/// after d_i + d_j ≥ gap_ij ≥ max(c_i, c_j) ≥ a_i + a_j, so the list stays valid while every
-/// grain keeps d_i ≤ a_i. A grain with a pair gets a = skin/2 (its nearest unpaired grain may
-/// be just beyond the skin); a grain with none (a saltating grain in flight) gets half its
-/// gap to the nearest grain, searched over a few cells around it (at most
-/// [`ALLOWANCE_RINGS`] rings): a few fast grains high above the bed no longer force a
-/// rebuild every few steps.
+/// Every pair left out of the list had a gap (distance minus radii) of at least the skin at
+/// the build (pairs of two glued grains aside: those never move). The list stays valid while
+/// every grain keeps its displacement d_i ≤ a_i, if a_i + a_j ≤ gap_ij for every pair
+/// (i, j) left out: two such grains can then touch only after d_i + d_j ≥ gap_ij.
+///
+/// The grains fall in two classes at the build. A grain with a pair and slower than
+/// [`ALLOWANCE_FAST`] (the bed) gets a = b = skin/2: pairs of two such grains are safe,
+/// their gap being at least 2b. Every other grain (a saltating grain in flight, a fast grain
+/// in or near a contact) gets the largest allowance that keeps safe every pair it is left
+/// out of: a_i = min over those j of (gap_ij − b) for j of the first class (whose allowance
+/// is b) and gap_ij/2 for j of the second (each of the two takes at most half). Pairs in the
+/// list set no bound. The grains j are searched over a few cells around i (at most
+/// [`ALLOWANCE_RINGS`] rings); one not seen is farther than the searched distance s, so
+/// min(s − b, s/2) bounds it. Every term is at least b, since every gap is at least 2b.
+///
+/// What triggers the rebuilds in saltation (the paper-scale scene at k = 4.28·10⁴,
+/// `saltus bench coupled`, every trigger of 1 227 rebuilds logged): three quarters were
+/// grains with a pair moving at 7–24 √(g̃d) at the bed surface, each exhausting b = 0.1 d in
+/// a dozen steps, though its nearest grain outside the list was often much farther; the
+/// rest were grains in flight, which with half the gap to any grain (the rule before) forced
+/// a rebuild at every halving of their gap while descending onto the bed.
 fn allowances<M: ContactModel>(
     list: &NeighborList<M>,
     grains: &Grains,
@@ -362,17 +374,30 @@ fn allowances<M: ContactModel>(
         paired[i as usize] = true;
         paired[j as usize] = true;
     }
+    let fast2 = ALLOWANCE_FAST * ALLOWANCE_FAST;
+    // the first class: allowance b
+    let slow: Vec<bool> = (0..n)
+        .map(|i| paired[i] && grains.vel[i].length_squared() <= fast2)
+        .collect();
+    // (i, j) in the list (each pair is listed once, under its smaller index, in increasing
+    // order of the larger: `build`)
+    let listed = |i: usize, j: usize| -> bool {
+        let (lo, hi) = if i < j { (i, j) } else { (j, i) };
+        let row = &list.pj[list.first[lo] as usize..list.first[lo + 1] as usize];
+        row.binary_search(&(hi as u32)).is_ok()
+    };
     let half = 0.5 * geo.length;
     (0..n)
         .map(|i| {
-            if paired[i] {
+            if slow[i] {
                 return base * base;
             }
             let pi = grains.pos[i];
             let ri = grains.radius[i];
             let (cx, cz) = cells.coords(pi);
-            let mut gap = f64::INFINITY;
-            let mut searched = 0.0f64;
+            // the tightest bound from the grains seen so far, and from those not yet seen
+            let mut a = f64::INFINITY;
+            let mut unseen = 0.0f64;
             for ring in 1..=ALLOWANCE_RINGS as isize {
                 // cells at Chebyshev distance `ring` in (x, z)
                 for dx in -ring..=ring {
@@ -389,7 +414,7 @@ fn allowances<M: ContactModel>(
                         for &j in &cells.items[cells.start[c] as usize..cells.start[c + 1] as usize]
                         {
                             let j = j as usize;
-                            if j == i {
+                            if j == i || (paired[i] && paired[j] && listed(i, j)) {
                                 continue;
                             }
                             let mut d = grains.pos[j] - pi;
@@ -398,22 +423,30 @@ fn allowances<M: ContactModel>(
                             } else if d.x < -half {
                                 d.x += geo.length;
                             }
-                            gap = gap.min(d.length() - ri - grains.radius[j]);
+                            let gap = d.length() - ri - grains.radius[j];
+                            let bound = if slow[j] { gap - base } else { 0.5 * gap };
+                            a = a.min(bound);
                         }
                     }
                 }
                 // every grain within `ring` cell sizes of this one has been seen
-                searched = ring as f64 * cells.size_x.min(cells.size_z) - ri - geo.max_radius;
-                if gap <= searched || (2 * ring + 1) as usize >= cells.ncx.max(cells.ncz) {
+                let searched = ring as f64 * cells.size_x.min(cells.size_z) - ri - geo.max_radius;
+                unseen = (searched - base).min(0.5 * searched);
+                if a <= unseen || (2 * ring + 1) as usize >= cells.ncx.max(cells.ncz) {
                     break;
                 }
             }
-            let c = gap.min(searched.max(geo.skin)).max(geo.skin);
-            let a = 0.5 * c;
+            let a = a.min(unseen.max(base)).max(base);
             a * a
         })
         .collect()
 }
+
+/// Speed (√(g̃d)) above which a grain with a pair gets its allowance from its neighbours
+/// instead of b = skin/2 (`allowances`). A cost setting, not physics: below it, b lasts at
+/// least b/(ALLOWANCE_FAST·dt) steps (over 250 at the paper scale's dt); the triggering
+/// grains in saltation move at 7–24.
+pub const ALLOWANCE_FAST: f64 = 1.0;
 
 /// Cell rings searched for the nearest grain of a grain without pairs.
 pub const ALLOWANCE_RINGS: usize = 6;

@@ -189,8 +189,11 @@ fn identical_for_any_thread_count() {
 /// hence the summation order of their forces. Then 0xa331_4ff9_1463_41e9 until each grain got
 /// its own displacement allowance (half the skin; half its gap to the nearest grain for a
 /// grain without pairs), which moved the rebuilds again; the arithmetic of the kernels is
-/// unchanged.
-const GOLDEN_STATE_HASH: u64 = 0x0077_1831_096a_a166;
+/// unchanged. Then 0x0077_1831_096a_a166 until the allowances of grains in flight and of
+/// fast grains with a pair were taken from their neighbours outside the list
+/// (`neighbor::allowances`): the rebuilds (and re-sorts, and the wrapping of x) moved again;
+/// only `allowances` changed, not the kernels.
+const GOLDEN_STATE_HASH: u64 = 0x639c_61e5_8956_188c;
 
 /// Export → binary file → import continues bitwise identically (tangential histories and
 /// neighbour lists included).
@@ -283,6 +286,121 @@ proptest! {
         }
         brute.sort_unstable();
         prop_assert_eq!(found, brute);
+    }
+}
+
+/// The displacement allowances of the rebuild trigger (`neighbor::allowances`) keep the list
+/// valid: for every pair left out of the list (pairs of two glued grains aside, which never
+/// move), the two allowances sum to at most the pair's gap at the build, so no pair can
+/// touch before one of its grains exceeds its allowance and the list is rebuilt; and no
+/// allowance is below half the skin. Random beds with grains in flight and fast grains.
+fn allowances_of(dem: &Dem<saltus_dem_core::contact::Linear>) -> Vec<f64> {
+    dem.neighbor_list()
+        .allow2
+        .iter()
+        .map(|a| a.sqrt())
+        .collect()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(32))]
+    #[test]
+    fn allowances_keep_every_unlisted_pair_apart(seed in 0u64..10_000, n in 20usize..160, length in 8.0f64..40.0, top in 2.0f64..30.0) {
+        let mut rng = Uniform::new(seed);
+        let mut g = Grains::default();
+        for k in 0..n {
+            let d = rng.range(0.8, 1.2);
+            let fast = k % 3 == 0;
+            let v = if fast { DVec2::new(rng.range(-20.0, 20.0), rng.range(-10.0, 10.0)) } else { DVec2::new(rng.range(-0.5, 0.5), rng.range(-0.5, 0.5)) };
+            g.push(k as u32, DVec2::new(rng.range(0.0, length), rng.range(0.5, top)), v, 0.0, d, k % 7 == 0);
+        }
+        let params = DemParams { length, height: 40.0, ..Default::default() };
+        let mut dem = Dem::new(spring_model(), params, g).unwrap();
+        dem.evaluate_forces(&NO_GRAVITY);
+        let list = dem.neighbor_list();
+        let gr = dem.grains();
+        let a = allowances_of(&dem);
+        let b = 0.5 * params.skin;
+        let mut listed = std::collections::HashSet::new();
+        for (&i, &j) in list.pi.iter().zip(&list.pj) {
+            listed.insert((i.min(j), i.max(j)));
+        }
+        for (i, &ai) in a.iter().enumerate() {
+            prop_assert!(ai >= b * (1.0 - 1e-12), "grain {} allowance {} below b {}", i, ai, b);
+        }
+        for i in 0..gr.len() {
+            for j in i + 1..gr.len() {
+                if (gr.is_glued(i) && gr.is_glued(j)) || listed.contains(&(i as u32, j as u32)) {
+                    continue;
+                }
+                let mut dx = gr.pos[j].x - gr.pos[i].x;
+                dx -= length * (dx / length).round();
+                let dz = gr.pos[j].y - gr.pos[i].y;
+                let gap = (dx * dx + dz * dz).sqrt() - gr.radius[i] - gr.radius[j];
+                prop_assert!(a[i] + a[j] <= gap * (1.0 + 1e-12) + 1e-12,
+                    "pair ({}, {}): allowances {} + {} exceed the gap {}", i, j, a[i], a[j], gap);
+            }
+        }
+    }
+}
+
+/// The allowances' two rules on hand-built cases (d = 1, skin 0.2, so b = 0.1):
+/// * a grain in flight 2.5 d above a bed pair gets its gap minus b, 2.4 d (the rule before,
+///   half the gap to the nearest grain, gave 1.25 d: a descending grain rebuilt the list at
+///   every halving of its gap);
+/// * a grain with a pair gets b when slow, and when faster than `ALLOWANCE_FAST` the bound
+///   from the nearest grain outside the list: 0.5 d of gap to a slow grain with a pair gives
+///   0.4 d.
+#[test]
+fn allowances_of_a_grain_in_flight_and_of_a_fast_grain_in_contact() {
+    let by_id = |dem: &Dem<saltus_dem_core::contact::Linear>, id: u32| -> f64 {
+        let gr = dem.grains();
+        let k = gr.id.iter().position(|&x| x == id).unwrap();
+        dem.neighbor_list().allow2[k].sqrt()
+    };
+    let params = DemParams {
+        length: 20.0,
+        height: 20.0,
+        ..Default::default()
+    };
+    // flight: a touching bed pair (ids 0, 1) and grain 2 above grain 0 with a gap of 2.5 d
+    let mut g = Grains::default();
+    g.push(0, DVec2::new(5.0, 0.5), DVec2::ZERO, 0.0, 1.0, false);
+    g.push(1, DVec2::new(6.0, 0.5), DVec2::ZERO, 0.0, 1.0, false);
+    g.push(
+        2,
+        DVec2::new(5.0, 4.0),
+        DVec2::new(3.0, -2.0),
+        0.0,
+        1.0,
+        false,
+    );
+    let mut dem = Dem::new(spring_model(), params, g).unwrap();
+    dem.evaluate_forces(&NO_GRAVITY);
+    assert!((by_id(&dem, 2) - 2.4).abs() < 1e-12, "{}", by_id(&dem, 2));
+    assert!((by_id(&dem, 0) - 0.1).abs() < 1e-15);
+    // contact: pairs (0, 1) and (2, 3) at gaps of 0.05 d, 0.5 d between grains 1 and 2
+    for (v1, expected) in [(0.5, 0.1), (5.0, 0.4)] {
+        let mut g = Grains::default();
+        g.push(0, DVec2::new(5.0, 0.5), DVec2::ZERO, 0.0, 1.0, false);
+        g.push(
+            1,
+            DVec2::new(6.05, 0.5),
+            DVec2::new(v1, 0.0),
+            0.0,
+            1.0,
+            false,
+        );
+        g.push(2, DVec2::new(7.55, 0.5), DVec2::ZERO, 0.0, 1.0, false);
+        g.push(3, DVec2::new(8.6, 0.5), DVec2::ZERO, 0.0, 1.0, false);
+        let mut dem = Dem::new(spring_model(), params, g).unwrap();
+        dem.evaluate_forces(&NO_GRAVITY);
+        assert!(
+            (by_id(&dem, 1) - expected).abs() < 1e-12,
+            "speed {v1}: {}",
+            by_id(&dem, 1)
+        );
+        assert!((by_id(&dem, 2) - 0.1).abs() < 1e-15);
     }
 }
 

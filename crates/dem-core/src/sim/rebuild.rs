@@ -1,12 +1,13 @@
 //! When and how the neighbour list is rebuilt.
 //!
 //! The list holds every pair within r_i + r_j + skin at its build. It stays valid while every
-//! grain's true displacement since the build is within its allowance (half the skin, or for a
-//! grain without pairs, such as a saltating grain in flight, half its gap to the nearest grain:
-//! `neighbor::allowances`). The displacements are measured from the positions at the build,
-//! not bounded by the largest speed, so a few fast saltating grains high above the bed no
-//! longer force a rebuild every few steps; the reference positions and allowances are part of
-//! the state, so a resumed run rebuilds at the same steps as an uninterrupted one.
+//! grain's true displacement since the build is within its allowance (half the skin for a
+//! slow grain with a pair; for a grain in flight or a fast one, the bound its neighbours
+//! outside the list leave it: `neighbor::allowances`). The displacements are measured from
+//! the positions at the build, not bounded by the largest speed, so a few fast saltating
+//! grains high above the bed do not force a rebuild every few steps; the reference positions
+//! and allowances are part of the state, so a resumed run rebuilds at the same steps as an
+//! uninterrupted one.
 
 use super::Dem;
 use crate::contact::ContactModel;
