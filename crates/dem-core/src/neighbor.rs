@@ -4,7 +4,7 @@
 //! the x-shift (0 or ±L) that makes x_j + shift − x_i the minimum image at build time
 //! (pairs of two glued grains are left out). Positions are wrapped into [0, L) only at
 //! builds, so the shifts stay valid until the next build, which happens as soon as any
-//! grain has moved more than skin/2.
+//! grain has moved more than its allowance (`allowances`).
 //!
 //! Everything here is deterministic: pair order depends only on positions, never on thread
 //! timing, so forces summed in pair order are bitwise reproducible.
@@ -348,12 +348,16 @@ pub fn build<M: ContactModel>(
 /// The grains fall in two classes at the build. A grain with a pair and slower than
 /// [`ALLOWANCE_FAST`] (the bed) gets a = b = skin/2: pairs of two such grains are safe,
 /// their gap being at least 2b. Every other grain (a saltating grain in flight, a fast grain
-/// in or near a contact) gets the largest allowance that keeps safe every pair it is left
-/// out of: a_i = min over those j of (gap_ij − b) for j of the first class (whose allowance
-/// is b) and gap_ij/2 for j of the second (each of the two takes at most half). Pairs in the
-/// list set no bound. The grains j are searched over a few cells around i (at most
-/// [`ALLOWANCE_RINGS`] rings); one not seen is farther than the searched distance s, so
-/// min(s − b, s/2) bounds it. Every term is at least b, since every gap is at least 2b.
+/// in or near a contact) gets an allowance that keeps safe every pair it is left out of:
+/// a_i = min over those j of (gap_ij − b) for j of the first class (whose allowance is b)
+/// and gap_ij/2 for j of the second (each of the two takes at most half). A pair in the list
+/// is tested by the kernels through its stored image only, so for it the other periodic
+/// image counts as a pair left out (it matters only in narrow domains: at the smallest
+/// length allowed, 3(2r_max + skin), that image's gap is about 1.5 skin + r_max). The
+/// grains j are searched over a few cells around i (at most [`ALLOWANCE_RINGS`] rings); one
+/// not seen is farther than the searched distance s ≥ 2b, so s/2 bounds it (s/2 ≤ s − b).
+/// Every term is then at least b (every gap of a pair left out is at least 2b), except
+/// against a glued grain for a glued one, which never moves: the result is floored at b.
 ///
 /// What triggers the rebuilds in saltation (the paper-scale scene at k = 4.28·10⁴,
 /// `saltus bench coupled`, every trigger of 1 227 rebuilds logged): three quarters were
@@ -414,7 +418,7 @@ fn allowances<M: ContactModel>(
                         for &j in &cells.items[cells.start[c] as usize..cells.start[c + 1] as usize]
                         {
                             let j = j as usize;
-                            if j == i || (paired[i] && paired[j] && listed(i, j)) {
+                            if j == i {
                                 continue;
                             }
                             let mut d = grains.pos[j] - pi;
@@ -422,6 +426,11 @@ fn allowances<M: ContactModel>(
                                 d.x -= geo.length;
                             } else if d.x < -half {
                                 d.x += geo.length;
+                            }
+                            // a listed pair: its other image (the stored one, the minimum
+                            // image, is the kernels')
+                            if paired[i] && paired[j] && listed(i, j) {
+                                d.x -= geo.length.copysign(d.x);
                             }
                             let gap = d.length() - ri - grains.radius[j];
                             let bound = if slow[j] { gap - base } else { 0.5 * gap };
@@ -431,24 +440,26 @@ fn allowances<M: ContactModel>(
                 }
                 // every grain within `ring` cell sizes of this one has been seen
                 let searched = ring as f64 * cells.size_x.min(cells.size_z) - ri - geo.max_radius;
-                unseen = (searched - base).min(0.5 * searched);
+                // (searched ≥ 2b: a cell is at least 2r_max + skin wide)
+                unseen = 0.5 * searched;
                 if a <= unseen || (2 * ring + 1) as usize >= cells.ncx.max(cells.ncz) {
                     break;
                 }
             }
-            let a = a.min(unseen.max(base)).max(base);
+            let a = a.min(unseen).max(base);
             a * a
         })
         .collect()
 }
 
 /// Speed (√(g̃d)) above which a grain with a pair gets its allowance from its neighbours
-/// instead of b = skin/2 (`allowances`). A cost setting, not physics: below it, b lasts at
-/// least b/(ALLOWANCE_FAST·dt) steps (over 250 at the paper scale's dt); the triggering
-/// grains in saltation move at 7–24.
+/// instead of b = skin/2 (`allowances`). A cost setting, not physics (any value keeps the
+/// list valid): a grain that stays below it uses up b in at least b/(ALLOWANCE_FAST·dt)
+/// steps (over 250 at the paper scale's dt); the triggering grains in saltation move at
+/// 7–24.
 pub const ALLOWANCE_FAST: f64 = 1.0;
 
-/// Cell rings searched for the nearest grain of a grain without pairs.
+/// Cell rings searched around a grain that takes its allowance from its neighbours.
 pub const ALLOWANCE_RINGS: usize = 6;
 
 /// Computes the derived parts of a list from its pairs: the packed second grains (`jp`), the

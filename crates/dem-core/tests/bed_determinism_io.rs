@@ -305,7 +305,7 @@ fn allowances_of(dem: &Dem<saltus_dem_core::contact::Linear>) -> Vec<f64> {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(32))]
     #[test]
-    fn allowances_keep_every_unlisted_pair_apart(seed in 0u64..10_000, n in 20usize..160, length in 8.0f64..40.0, top in 2.0f64..30.0) {
+    fn allowances_keep_every_unlisted_pair_apart(seed in 0u64..10_000, n in 20usize..160, length in 4.2f64..40.0, top in 2.0f64..30.0) {
         let mut rng = Uniform::new(seed);
         let mut g = Grains::default();
         for k in 0..n {
@@ -328,17 +328,26 @@ proptest! {
         for (i, &ai) in a.iter().enumerate() {
             prop_assert!(ai >= b * (1.0 - 1e-12), "grain {} allowance {} below b {}", i, ai, b);
         }
+        // every periodic image of every pair but the one the kernels test: the stored
+        // (minimum) image of a listed pair
         for i in 0..gr.len() {
             for j in i + 1..gr.len() {
-                if (gr.is_glued(i) && gr.is_glued(j)) || listed.contains(&(i as u32, j as u32)) {
+                if gr.is_glued(i) && gr.is_glued(j) {
                     continue;
                 }
+                let is_listed = listed.contains(&(i as u32, j as u32));
                 let mut dx = gr.pos[j].x - gr.pos[i].x;
                 dx -= length * (dx / length).round();
                 let dz = gr.pos[j].y - gr.pos[i].y;
-                let gap = (dx * dx + dz * dz).sqrt() - gr.radius[i] - gr.radius[j];
-                prop_assert!(a[i] + a[j] <= gap * (1.0 + 1e-12) + 1e-12,
-                    "pair ({}, {}): allowances {} + {} exceed the gap {}", i, j, a[i], a[j], gap);
+                for image in [-1.0, 0.0, 1.0] {
+                    if is_listed && image == 0.0 {
+                        continue;
+                    }
+                    let x = dx + image * length;
+                    let gap = (x * x + dz * dz).sqrt() - gr.radius[i] - gr.radius[j];
+                    prop_assert!(a[i] + a[j] <= gap * (1.0 + 1e-12) + 1e-12,
+                        "pair ({}, {}), image {}: allowances {} + {} exceed the gap {}", i, j, image, a[i], a[j], gap);
+                }
             }
         }
     }
@@ -350,7 +359,8 @@ proptest! {
 ///   every halving of its gap);
 /// * a grain with a pair gets b when slow, and when faster than `ALLOWANCE_FAST` the bound
 ///   from the nearest grain outside the list: 0.5 d of gap to a slow grain with a pair gives
-///   0.4 d.
+///   0.4 d;
+/// * a listed pair's other periodic image counts as a pair left out.
 #[test]
 fn allowances_of_a_grain_in_flight_and_of_a_fast_grain_in_contact() {
     let by_id = |dem: &Dem<saltus_dem_core::contact::Linear>, id: u32| -> f64 {
@@ -401,6 +411,43 @@ fn allowances_of_a_grain_in_flight_and_of_a_fast_grain_in_contact() {
             by_id(&dem, 1)
         );
         assert!((by_id(&dem, 2) - 0.1).abs() < 1e-15);
+    }
+    // a narrow domain (L = 3.6 d, the least allowed: 3 × (d + skin)): two fast grains in
+    // contact high above a lone grain are listed through their minimum image (gap 0); their
+    // other image, 1.6 d apart, bounds them to 0.8 d each (a helper's review: with listed
+    // pairs setting no bound they got 3.1 d and passed through each other's image)
+    let params = DemParams {
+        length: 3.6,
+        height: 40.0,
+        ..Default::default()
+    };
+    let mut g = Grains::default();
+    g.push(0, DVec2::new(1.8, 0.5), DVec2::ZERO, 0.0, 1.0, false);
+    g.push(
+        1,
+        DVec2::new(1.0, 20.0),
+        DVec2::new(-5.0, 0.0),
+        0.0,
+        1.0,
+        false,
+    );
+    g.push(
+        2,
+        DVec2::new(2.0, 20.0),
+        DVec2::new(5.0, 0.0),
+        0.0,
+        1.0,
+        false,
+    );
+    let mut dem = Dem::new(spring_model(), params, g).unwrap();
+    dem.evaluate_forces(&NO_GRAVITY);
+    assert_eq!(dem.neighbor_list().len(), 1);
+    for id in [1, 2] {
+        assert!(
+            (by_id(&dem, id) - 0.8).abs() < 1e-12,
+            "grain {id}: {}",
+            by_id(&dem, id)
+        );
     }
 }
 
