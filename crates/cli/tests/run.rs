@@ -264,19 +264,6 @@ fn a_finished_run_extended_with_duration_equals_the_longer_run() {
     assert!(e.contains("--duration NaN: must be a finite"), "{e}");
     let (c, _, e) = saltus(&["run", scene.to_str().unwrap(), "--duration", "5"]);
     assert_eq!(c, 2, "{e}");
-    // a shorter duration edited into scene.ron: the same refusal, naming the file
-    let ron = ext.join("scene.ron");
-    let original = std::fs::read_to_string(&ron).unwrap();
-    assert!(original.contains("duration: 3.0"), "{original}");
-    std::fs::write(&ron, original.replace("duration: 3.0", "duration: 2.0")).unwrap();
-    let (c, _, e) = saltus(&["run", "--resume", extp, "--quiet"]);
-    assert_eq!(c, 1, "{e}");
-    assert!(
-        e.contains("time.duration 2 in ")
-            && e.contains("scene.ron: shorter than the run's time.duration 3"),
-        "{e}"
-    );
-    std::fs::write(&ron, original).unwrap();
     assert_eq!(status(&ext)["state"], "finished");
     assert_eq!(
         std::fs::read_to_string(ext.join("timeseries.csv")).unwrap(),
@@ -325,7 +312,7 @@ fn a_finished_run_extended_with_duration_equals_the_longer_run() {
 
 /// An unfinished run (stopped by --until) is extended by --duration too, bitwise; a longer
 /// time.duration edited into its scene.ron is refused without touching the run (it is
-/// not an extension); a checkpoint that cannot be read fails the run; a finished run whose
+/// not an extension), a shorter one is refused and fails it; a checkpoint that cannot be read fails the run; a finished run whose
 /// old duration is not a whole number of samples gets the note that its extension may
 /// differ in the last bits.
 #[test]
@@ -359,8 +346,19 @@ fn unfinished_runs_extend_and_edited_durations_are_refused() {
         "{e}"
     );
     assert_eq!(state(&part), "interrupted");
+    // a shorter one is refused (naming the file) and fails the run: scene.ron no longer
+    // describes the run; the run itself stays resumable
+    std::fs::write(&ron, original.replace("duration: 3.0", "duration: 2.0")).unwrap();
+    let (c, _, e) = saltus(&["run", "--resume", partp, "--quiet"]);
+    assert_eq!(c, 1, "{e}");
+    assert!(
+        e.contains("time.duration 2 in ")
+            && e.contains("scene.ron: shorter than the run's time.duration 3 sqrt(d/g~)"),
+        "{e}"
+    );
+    assert_eq!(state(&part), "failed");
     std::fs::write(&ron, &original).unwrap();
-    // extended under --quiet: said anyway
+    // extended under --quiet (from the failed state): said anyway
     let (c, o, e) = saltus(&["run", "--resume", partp, "--duration", "4.5", "--quiet"]);
     assert_eq!(c, 0, "{o}{e}");
     assert!(e.contains("extending time.duration from 3 to 4.5"), "{e}");

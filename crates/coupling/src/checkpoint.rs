@@ -198,6 +198,7 @@ pub fn read_for_extension(bytes: &[u8], scene: &Scene) -> Result<(Checkpoint, f6
         return Err(CouplingError::Extension {
             field: "time.duration",
             value: asked,
+            saved: duration,
             allowed: format!(
                 "shorter than the run's time.duration {duration} sqrt(d/g~) (its checkpoint's); a run can be extended, not shortened"
             ),
@@ -209,6 +210,7 @@ pub fn read_for_extension(bytes: &[u8], scene: &Scene) -> Result<(Checkpoint, f6
         return Err(CouplingError::Extension {
             field: "time.target_error",
             value: e,
+            saved: duration,
             allowed: format!(
                 "the run stops at a target error of Q (time.target_error = {e}); a run with a target error cannot be extended (its stopping test would have to be replayed at the old end)"
             ),

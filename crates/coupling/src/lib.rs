@@ -134,6 +134,8 @@ pub enum CouplingError {
         field: &'static str,
         /// Value given.
         value: f64,
+        /// The checkpoint's `time.duration` (√(d/g̃)).
+        saved: f64,
         /// Why not, with the checkpoint's duration.
         allowed: String,
     },

@@ -224,23 +224,16 @@ pub fn run(args: &RunArgs) -> Result<i32> {
                 // may differ from scene.ron there and nowhere else) before anything is
                 // written: a shorter one, or a longer one with a target error, is refused
                 // there (`read_for_extension`); from --duration the refusal leaves the run
-                // as it was, from scene.ron it fails the run
+                // as it was, from scene.ron it fails the run (after the check for a
+                // hand-edited duration below, which leaves it as it was)
                 let target = args.duration.unwrap_or(scene.time.duration);
                 let mut asked = scene.clone();
                 asked.time.duration = target;
-                let saved =
+                let (saved, refusal) =
                     match saltus_coupling::checkpoint::read_for_extension(&checkpoint, &asked) {
-                        Ok((_, saved)) => saved,
-                        Err(CouplingError::Extension { allowed, .. }) => {
-                            let e = if args.duration.is_some() {
-                                anyhow!("--duration {target}: {allowed}")
-                            } else {
-                                fail(anyhow!(
-                                    "time.duration {target} in {}: {allowed}",
-                                    scene_path.display()
-                                ))
-                            };
-                            return Err(e);
+                        Ok((_, saved)) => (saved, None),
+                        Err(CouplingError::Extension { saved, allowed, .. }) => {
+                            (saved, Some(allowed))
                         }
                         Err(e) => {
                             return Err(fail(
@@ -266,6 +259,16 @@ pub fn run(args: &RunArgs) -> Result<i32> {
                             scene.time.duration
                         );
                     }
+                }
+                if let Some(allowed) = refusal {
+                    return Err(if args.duration.is_some() {
+                        anyhow!("--duration {target}: {allowed}")
+                    } else {
+                        fail(anyhow!(
+                            "time.duration {target} in {}: {allowed}",
+                            scene_path.display()
+                        ))
+                    });
                 }
                 if finished && target == saved {
                     eprintln!(

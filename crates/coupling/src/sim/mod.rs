@@ -193,7 +193,7 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
     /// the old end adds a stop the longer run did not make, and an event (sample, report)
     /// due within half a step after it fires one step early: the same physics, other bits.
     ///
-    /// Refused: a shorter duration and any scene with a target error (by
+    /// Refused: a shorter duration and a longer one for a scene with a target error (by
     /// [`crate::checkpoint::read_for_extension`], as [`CouplingError::Extension`]), and a
     /// run that stopped at its target error.
     pub fn resume_extended(
@@ -205,7 +205,7 @@ impl<D: DragLaw, C: ContactModel + Copy, T: TurbulenceClosure> Simulation<D, C, 
         threads: Option<usize>,
     ) -> Result<Self, CouplingError> {
         scene.validate()?;
-        // refuses a shorter duration and a scene with a target error
+        // refuses a shorter duration, and a longer one with a target error
         let (ck, saved_duration) = crate::checkpoint::read_for_extension(bytes, &scene)?;
         let duration = scene.time.duration;
         let mut sim = Self::from_checkpoint(scene, law, contact, closure, ck, threads)?;
