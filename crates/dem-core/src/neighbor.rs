@@ -353,7 +353,7 @@ pub fn build<M: ContactModel>(
 /// and gap_ij/2 for j of the second (each of the two takes at most half). A pair in the list
 /// is tested by the kernels through its stored image only, so for it the other periodic
 /// image counts as a pair left out (it matters only in narrow domains: at the smallest
-/// length allowed, 3(2r_max + skin), that image's gap is about 1.5 skin + r_max). The
+/// length allowed, 3(2r_max + skin), that image's gap is at least 2r_max + 2 skin). The
 /// grains j are searched over a few cells around i (at most [`ALLOWANCE_RINGS`] rings); one
 /// not seen is farther than the searched distance s ≥ 2b, so s/2 bounds it (s/2 ≤ s − b).
 /// Every term is then at least b (every gap of a pair left out is at least 2b), except
