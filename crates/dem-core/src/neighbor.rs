@@ -230,6 +230,13 @@ pub fn build<M: ContactModel>(
         dxs = (0..ncx as isize).collect();
     }
     let (pos, radius, inv_mass) = (&grains.pos[..n], &grains.radius[..n], &grains.inv_mass[..n]);
+    // the pairs of a fast grain beyond the skin (see `FAST_REACH`), sorted by (i, j)
+    let fast2 = ALLOWANCE_FAST * ALLOWANCE_FAST;
+    let fast: Vec<bool> = grains.vel[..n]
+        .iter()
+        .map(|v| v.length_squared() > fast2)
+        .collect();
+    let extra = fast_pairs(grains, &fast, &cells, geo);
     let chunks: Vec<Vec<(u32, u32, i8)>> = (0..n)
         .into_par_iter()
         .chunks(BUILD_CHUNK)
@@ -237,6 +244,9 @@ pub fn build<M: ContactModel>(
             let mut out: Vec<(u32, u32, i8)> = Vec::with_capacity(idx.len() * 4);
             // the candidates of one grain, the kept ones compacted to the front
             let mut row: Vec<(u32, i8)> = Vec::with_capacity(64);
+            // this chunk's fast pairs (its grains are ascending and contiguous)
+            let mut e =
+                extra.partition_point(|p| (p.0 as usize) < idx.first().copied().unwrap_or(0));
             for i in idx {
                 let pi = pos[i];
                 let ri = radius[i];
@@ -285,6 +295,14 @@ pub fn build<M: ContactModel>(
                         kept += keep as usize;
                     }
                     m += kept;
+                }
+                while e < extra.len() && extra[e].0 as usize == i {
+                    if row.len() <= m {
+                        row.resize(m + 1, (0, 0));
+                    }
+                    row[m] = (extra[e].1, extra[e].2);
+                    m += 1;
+                    e += 1;
                 }
                 let row = &mut row[..m];
                 row.sort_unstable_by_key(|a| a.0);
@@ -337,6 +355,97 @@ pub fn build<M: ContactModel>(
     list.allow2 = allowances(&list, grains, &cells, geo);
     list
 }
+
+/// The pairs of the fast grains (`fast`: faster than [`ALLOWANCE_FAST`] at the build) beyond
+/// the skin: every (i, j), i < j, with i or j fast, that the skin leaves out (gap ≥ skin) but
+/// whose gap is below skin + e_i + e_j, with e = [`FAST_REACH`] for a fast grain and 0
+/// otherwise; minimum image in x, as in [`build`], with the same expressions so that no
+/// pair is both (the skin's test and this one are decided on the same bits). Sorted by (i, j).
+fn fast_pairs(
+    grains: &Grains,
+    fast: &[bool],
+    cells: &Cells,
+    geo: &ListGeometry,
+) -> Vec<(u32, u32, i8)> {
+    let n = grains.len();
+    let (pos, radius, inv_mass) = (&grains.pos[..n], &grains.radius[..n], &grains.inv_mass[..n]);
+    let (length, half) = (geo.length, 0.5 * geo.length);
+    // cell rings that hold every grain within the widest reach, 2 r_max + skin + 2 e
+    let widest = 2.0 * geo.max_radius + geo.skin + 2.0 * FAST_REACH;
+    let rings = (widest / cells.size_x.min(cells.size_z)).ceil() as isize;
+    let ncx = cells.ncx as isize;
+    let columns: Vec<isize> = if 2 * rings + 1 >= ncx {
+        (0..ncx).collect()
+    } else {
+        (-rings..=rings).collect()
+    };
+    let fast_grains: Vec<usize> = (0..n).filter(|&i| fast[i]).collect();
+    let mut out: Vec<(u32, u32, i8)> = fast_grains
+        .par_iter()
+        .flat_map_iter(|&f| {
+            let (cx, cz) = cells.coords(pos[f]);
+            let z_lo = (cz as isize - rings).max(0) as usize;
+            let z_hi = (cz + rings as usize).min(cells.ncz - 1);
+            let mut found = Vec::new();
+            for &dx in &columns {
+                // every column once: all of them in a narrow domain, else the 2 rings + 1
+                // around cx
+                let cxx = if 2 * rings + 1 >= ncx {
+                    dx as usize
+                } else {
+                    (cx as isize + dx).rem_euclid(ncx) as usize
+                };
+                let a = cells.start[cxx * cells.ncz + z_lo] as usize;
+                let b = cells.start[cxx * cells.ncz + z_hi + 1] as usize;
+                for &g in &cells.items[a..b] {
+                    let g = g as usize;
+                    // a pair of two fast grains is found from its first grain
+                    if g == f || (fast[g] && g < f) {
+                        continue;
+                    }
+                    let (lo, hi) = if f < g { (f, g) } else { (g, f) };
+                    // `build`'s expressions, on the pair's first grain
+                    let mut d = pos[hi] - pos[lo];
+                    let shift: i8 = if d.x > half {
+                        -1
+                    } else if d.x < -half {
+                        1
+                    } else {
+                        0
+                    };
+                    d.x += shift as f64 * length;
+                    let reach = radius[lo] + radius[hi] + geo.skin;
+                    let d2 = d.length_squared();
+                    let glued = (inv_mass[lo] == 0.0) & (inv_mass[hi] == 0.0);
+                    if glued || d2 < reach * reach {
+                        continue;
+                    }
+                    let e = if fast[g] {
+                        2.0 * FAST_REACH
+                    } else {
+                        FAST_REACH
+                    };
+                    let wide = reach + e;
+                    if d2 < wide * wide {
+                        found.push((lo as u32, hi as u32, shift));
+                    }
+                }
+            }
+            found
+        })
+        .collect();
+    out.sort_unstable_by_key(|p| (p.0, p.1));
+    out
+}
+
+/// How far beyond the skin (d) a grain faster than [`ALLOWANCE_FAST`] at a build is listed
+/// with its neighbours: a pair with a fast grain is listed up to a gap of skin + FAST_REACH
+/// (skin + 2 FAST_REACH if both are fast). A cost setting, not physics (the list holds every
+/// pair within the skin whatever its value; the contacts found are the same): it widens the
+/// gaps a fast grain's allowance is taken from (`allowances`), from ≥ skin to
+/// ≥ skin + FAST_REACH. The fast grains are few in saltation (those in flight and the
+/// impacting and ejected ones), so their extra pairs are a few per cent of the list.
+pub const FAST_REACH: f64 = 0.8;
 
 /// How far each grain may move before the list must be rebuilt.
 ///

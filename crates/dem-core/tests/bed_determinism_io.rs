@@ -7,6 +7,7 @@ use saltus_dem_core::bed::{self, BedSpec, Polydispersity, Uniform};
 use saltus_dem_core::io::{
     BinReader, BinWriter, load_bed, read_lammps_data, read_state, save_bed, write_state,
 };
+use saltus_dem_core::neighbor::{ALLOWANCE_FAST, FAST_REACH};
 use saltus_dem_core::{DVec2, Dem, DemParams, Grains, Gravity, LinearSpringDashpot, Tangential};
 
 fn spring_model() -> saltus_dem_core::contact::Linear {
@@ -192,8 +193,13 @@ fn identical_for_any_thread_count() {
 /// unchanged. Then 0x0077_1831_096a_a166 until the allowances of grains in flight and of
 /// fast grains with a pair were taken from their neighbours outside the list
 /// (`neighbor::allowances`): the rebuilds (and re-sorts, and the wrapping of x) moved again;
-/// only `allowances` changed, not the kernels.
-const GOLDEN_STATE_HASH: u64 = 0x639c_61e5_8956_188c;
+/// only `allowances` changed, not the kernels. Then 0x639c_61e5_8956_188c until a grain
+/// faster than `ALLOWANCE_FAST` was listed with its neighbours up to `FAST_REACH` beyond the
+/// skin (`neighbor::fast_pairs`): its allowance grew, and the rebuilds moved again. The
+/// touching pairs and their order are the same whatever the list's extra pairs, and with
+/// `FAST_REACH = 0.0` this test reproduced 0x639c_61e5_8956_188c bit for bit (a one-off
+/// local check during that change).
+const GOLDEN_STATE_HASH: u64 = 0xdb7c_8696_5c67_255d;
 
 /// Export → binary file → import continues bitwise identically (tangential histories and
 /// neighbour lists included).
@@ -256,14 +262,25 @@ fn bed_file_round_trip_and_lammps_reader() {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(24))]
     /// The neighbour list holds exactly the pairs within r_i + r_j + skin (minimum image in
-    /// x), found by brute force, for random positions including across the periodic edge.
+    /// x), and with a grain faster than `ALLOWANCE_FAST` those within `FAST_REACH` more per
+    /// fast grain of the pair, found by brute force, for random positions including across
+    /// the periodic edge, in domains from the least length allowed, 3 (2 r_max + skin).
     #[test]
-    fn neighbour_list_matches_brute_force(seed in 0u64..1000, n in 20usize..200, length in 8.0f64..40.0) {
+    fn neighbour_list_matches_brute_force(seed in 0u64..1000, n in 20usize..200, length in 4.2f64..40.0, fast_share in 0.0f64..0.5) {
         let mut rng = Uniform::new(seed);
         let mut g = Grains::default();
         for k in 0..n {
             let d = rng.range(0.8, 1.2);
-            g.push(k as u32, DVec2::new(rng.range(0.0, length), rng.range(0.5, 12.0)), DVec2::ZERO, 0.0, d, k % 7 == 0);
+            let glued = k % 7 == 0;
+            // a third of the fast ones just above the threshold (|v| ≤ 1 is slow)
+            let v = if !glued && rng.range(0.0, 1.0) < fast_share {
+                let speed = if k % 3 == 0 { rng.range(1.0, 1.01) } else { rng.range(1.0, 30.0) };
+                let angle = rng.range(0.0, std::f64::consts::TAU);
+                DVec2::new(speed * angle.cos(), speed * angle.sin())
+            } else {
+                DVec2::new(rng.range(-0.7, 0.7), rng.range(-0.7, 0.7))
+            };
+            g.push(k as u32, DVec2::new(rng.range(0.0, length), rng.range(0.5, 12.0)), v, 0.0, d, glued);
         }
         let params = DemParams { length, height: 20.0, ..Default::default() };
         let mut dem = Dem::new(spring_model(), params, g).unwrap();
@@ -280,7 +297,9 @@ proptest! {
                 let mut dx = gr.pos[j].x - gr.pos[i].x;
                 dx -= length * (dx / length).round();
                 let dz = gr.pos[j].y - gr.pos[i].y;
-                let reach = gr.radius[i] + gr.radius[j] + params.skin;
+                let fast = |k: usize| gr.vel[k].length_squared() > ALLOWANCE_FAST * ALLOWANCE_FAST;
+                let e = FAST_REACH * (fast(i) as u8 + fast(j) as u8) as f64;
+                let reach = gr.radius[i] + gr.radius[j] + params.skin + e;
                 if dx * dx + dz * dz < reach * reach { brute.push(ids(i as u32, j as u32)); }
             }
         }
@@ -358,8 +377,10 @@ proptest! {
 ///   half the gap to the nearest grain, gave 1.25 d: a descending grain rebuilt the list at
 ///   every halving of its gap);
 /// * a grain with a pair gets b when slow, and when faster than `ALLOWANCE_FAST` the bound
-///   from the nearest grain outside the list: 0.5 d of gap to a slow grain with a pair gives
-///   0.4 d;
+///   from the nearest grain outside the list. A fast grain is listed with the grains within
+///   skin + `FAST_REACH` (= 1.0 d) of gap: its neighbour at 0.5 d of gap is listed, and the
+///   nearest one outside the list, a slow grain with a pair at 1.55 d of gap, gives
+///   1.55 − b = 1.45 d (without the wider reach, the neighbour at 0.5 d gave 0.4 d);
 /// * a listed pair's other periodic image counts as a pair left out.
 #[test]
 fn allowances_of_a_grain_in_flight_and_of_a_fast_grain_in_contact() {
@@ -390,7 +411,7 @@ fn allowances_of_a_grain_in_flight_and_of_a_fast_grain_in_contact() {
     assert!((by_id(&dem, 2) - 2.4).abs() < 1e-12, "{}", by_id(&dem, 2));
     assert!((by_id(&dem, 0) - 0.1).abs() < 1e-15);
     // contact: pairs (0, 1) and (2, 3) at gaps of 0.05 d, 0.5 d between grains 1 and 2
-    for (v1, expected) in [(0.5, 0.1), (5.0, 0.4)] {
+    for (v1, expected, pairs) in [(0.5, 0.1, 2), (5.0, 1.45, 3)] {
         let mut g = Grains::default();
         g.push(0, DVec2::new(5.0, 0.5), DVec2::ZERO, 0.0, 1.0, false);
         g.push(
@@ -411,6 +432,8 @@ fn allowances_of_a_grain_in_flight_and_of_a_fast_grain_in_contact() {
             by_id(&dem, 1)
         );
         assert!((by_id(&dem, 2) - 0.1).abs() < 1e-15);
+        // (0, 1) and (2, 3); and (1, 2) at 0.5 d when grain 1 is fast
+        assert_eq!(dem.neighbor_list().len(), pairs, "speed {v1}");
     }
     // a narrow domain (L = 3.6 d, the least allowed: 3 × (d + skin)): two fast grains in
     // contact high above a lone grain are listed through their minimum image (gap 0); their
