@@ -2,7 +2,9 @@
 //!
 //! Each pair (i, j), i < j, within r_i + r_j + skin is stored once, sorted by (i, j), with
 //! the x-shift (0 or ±L) that makes x_j + shift − x_i the minimum image at build time
-//! (pairs of two glued grains are left out). Positions are wrapped into [0, L) only at
+//! (pairs of two glued grains are left out); a pair with a grain faster than
+//! [`ALLOWANCE_FAST`] is listed up to [`FAST_REACH`] farther, 2 [`FAST_REACH`] if both are
+//! fast (`fast_pairs`). Positions are wrapped into [0, L) only at
 //! builds, so the shifts stay valid until the next build, which happens as soon as any
 //! grain has moved more than its allowance (`allowances`).
 //!
@@ -442,9 +444,11 @@ fn fast_pairs(
 /// with its neighbours: a pair with a fast grain is listed up to a gap of skin + FAST_REACH
 /// (skin + 2 FAST_REACH if both are fast). A cost setting, not physics (the list holds every
 /// pair within the skin whatever its value; the contacts found are the same): it widens the
-/// gaps a fast grain's allowance is taken from (`allowances`), from ≥ skin to
-/// ≥ skin + FAST_REACH. The fast grains are few in saltation (those in flight and the
-/// impacting and ejected ones), so their extra pairs are a few per cent of the list.
+/// gaps a fast grain's allowance is taken from (`allowances`): against a slow grain with a
+/// pair, from ≥ skin to ≥ skin + FAST_REACH (in a narrow domain a listed pair's other image
+/// can be nearer). The fast grains are few in saltation (those in flight and the impacting
+/// and ejected ones); where many grains are fast (a dense collisional layer, a settling
+/// bed) the list grows by their extra pairs, several per fast grain.
 pub const FAST_REACH: f64 = 0.8;
 
 /// How far each grain may move before the list must be rebuilt.
@@ -454,15 +458,18 @@ pub const FAST_REACH: f64 = 0.8;
 /// every grain keeps its displacement d_i ≤ a_i, if a_i + a_j ≤ gap_ij for every pair
 /// (i, j) left out: two such grains can then touch only after d_i + d_j ≥ gap_ij.
 ///
-/// The grains fall in two classes at the build. A grain with a pair and slower than
-/// [`ALLOWANCE_FAST`] (the bed) gets a = b = skin/2: pairs of two such grains are safe,
-/// their gap being at least 2b. Every other grain (a saltating grain in flight, a fast grain
-/// in or near a contact) gets an allowance that keeps safe every pair it is left out of:
+/// The grains fall in two classes at the build. A grain with a pair (any listed pair, a fast
+/// grain's extra ones of [`fast_pairs`] included) and slower than [`ALLOWANCE_FAST`] (the
+/// bed) gets a = b = skin/2: pairs of two such grains are safe, their gap being at least 2b
+/// (the skin's test lists every closer pair). Every other grain (a saltating grain in
+/// flight, a fast grain in or near a contact) gets an allowance that keeps safe every pair
+/// it is left out of:
 /// a_i = min over those j of (gap_ij − b) for j of the first class (whose allowance is b)
 /// and gap_ij/2 for j of the second (each of the two takes at most half). A pair in the list
 /// is tested by the kernels through its stored image only, so for it the other periodic
-/// image counts as a pair left out (it matters only in narrow domains: at the smallest
-/// length allowed, 3(2r_max + skin), that image's gap is at least 2r_max + 2 skin). The
+/// image counts as a pair left out (it matters only in narrow domains: that image is at
+/// least L/2 away, so at the smallest length allowed, 3(2r_max + skin), its gap is at least
+/// r_max + 1.5 skin ≥ 2b). The
 /// grains j are searched over a few cells around i (at most [`ALLOWANCE_RINGS`] rings); one
 /// not seen is farther than the searched distance s ≥ 2b, so s/2 bounds it (s/2 ≤ s − b).
 /// Every term is then at least b (every gap of a pair left out is at least 2b), except
@@ -473,7 +480,10 @@ pub const FAST_REACH: f64 = 0.8;
 /// grains with a pair moving at 7–24 √(g̃d) at the bed surface, each exhausting b = 0.1 d in
 /// a dozen steps, though its nearest grain outside the list was often much farther; the
 /// rest were grains in flight, which with half the gap to any grain (the rule before) forced
-/// a rebuild at every halving of their gap while descending onto the bed.
+/// a rebuild at every halving of their gap while descending onto the bed. With this rule,
+/// 32 rebuilds per 1 000 steps remained (from 59), nearly all from fast grains at the bed
+/// surface whose nearest grain outside the list was just beyond the skin; listing a fast
+/// grain's neighbours up to [`FAST_REACH`] farther (`fast_pairs`) left 10.
 fn allowances<M: ContactModel>(
     list: &NeighborList<M>,
     grains: &Grains,

@@ -262,9 +262,10 @@ fn bed_file_round_trip_and_lammps_reader() {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(24))]
     /// The neighbour list holds exactly the pairs within r_i + r_j + skin (minimum image in
-    /// x), and with a grain faster than `ALLOWANCE_FAST` those within `FAST_REACH` more per
-    /// fast grain of the pair, found by brute force, for random positions including across
-    /// the periodic edge, in domains from the least length allowed, 3 (2 r_max + skin).
+    /// x, with that image's shift), and with a grain faster than `ALLOWANCE_FAST` those within
+    /// `FAST_REACH` more per fast grain of the pair, found by brute force, for random
+    /// positions including across the periodic edge, in domains from the least length
+    /// allowed, 3 (2 r_max + skin).
     #[test]
     fn neighbour_list_matches_brute_force(seed in 0u64..1000, n in 20usize..200, length in 4.2f64..40.0, fast_share in 0.0f64..0.5) {
         let mut rng = Uniform::new(seed);
@@ -287,20 +288,22 @@ proptest! {
         dem.evaluate_forces(&NO_GRAVITY);
         let list = dem.neighbor_list();
         let gr = dem.grains();
-        let ids = |i: u32, j: u32| { let (a, b) = (gr.id[i as usize], gr.id[j as usize]); (a.min(b), a.max(b)) };
-        let mut found: Vec<(u32, u32)> = list.pi.iter().zip(&list.pj).map(|(&i, &j)| ids(i, j)).collect();
+        // (first grain, second grain, periodic shift of the second) in the list's index space
+        let mut found: Vec<(u32, u32, i8)> = (0..list.len()).map(|k| (list.pi[k], list.pj[k], list.shift[k])).collect();
         found.sort_unstable();
         let mut brute = Vec::new();
         for i in 0..gr.len() {
             for j in i + 1..gr.len() {
                 if gr.is_glued(i) && gr.is_glued(j) { continue; }
                 let mut dx = gr.pos[j].x - gr.pos[i].x;
-                dx -= length * (dx / length).round();
+                // the image that makes x_j + shift L − x_i the minimum one
+                let shift = -(dx / length).round();
+                dx += shift * length;
                 let dz = gr.pos[j].y - gr.pos[i].y;
                 let fast = |k: usize| gr.vel[k].length_squared() > ALLOWANCE_FAST * ALLOWANCE_FAST;
                 let e = FAST_REACH * (fast(i) as u8 + fast(j) as u8) as f64;
                 let reach = gr.radius[i] + gr.radius[j] + params.skin + e;
-                if dx * dx + dz * dz < reach * reach { brute.push(ids(i as u32, j as u32)); }
+                if dx * dx + dz * dz < reach * reach { brute.push((i as u32, j as u32, shift as i8)); }
             }
         }
         brute.sort_unstable();
