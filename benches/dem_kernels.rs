@@ -1,4 +1,5 @@
-//! Criterion benchmarks of the DEM kernels (issue 3): neighbour search, contact forces and
+//! Criterion benchmarks of the DEM kernels (issue 3): neighbour search (a fresh build, and a
+//! rebuild carrying the contact histories of the list in use, as runs do), contact forces and
 //! integration at 10³, 10⁴ and 10⁵ grains, plus 100 full steps; and the integration pass
 //! with fluid drag (the grain pass's drag branch and its blocks, `FluidForce::flow_lanes`:
 //! issue 10), whose excess over the plain integration is the drag path's cost per grain: the
@@ -95,6 +96,13 @@ fn kernels(c: &mut Criterion) {
         grp.throughput(Throughput::Elements(grains as u64));
         grp.bench_with_input(BenchmarkId::new("neighbour_search", n), &n, |b, _| {
             b.iter(|| black_box(neighbor::build(dem.model(), dem.grains(), &geo, None).len()))
+        });
+        // a rebuild as a run does it: the contact histories carried over from the list in use
+        grp.bench_with_input(BenchmarkId::new("neighbour_rebuild", n), &n, |b, _| {
+            b.iter(|| {
+                let old = Some(dem.neighbor_list());
+                black_box(neighbor::build(dem.model(), dem.grains(), &geo, old).len())
+            })
         });
         grp.bench_with_input(BenchmarkId::new("contact_forces", n), &n, |b, _| {
             b.iter(|| black_box(dem.bench_force_kernel(&g)))

@@ -129,6 +129,29 @@ pub fn wrap_x(x: f64, length: f64) -> f64 {
     if w >= length { 0.0 } else { w }
 }
 
+/// The offset from `a` to the minimum image of `b` in x, and that image's shift: b.x +
+/// shift·L − a.x with shift ∈ {−1, 0, 1} (−1 beyond +L/2, +1 below −L/2). The one rule of
+/// the list's images: [`build`]'s skin test, `fast_pairs`' wider test and `allowances`'
+/// gaps all take it from here, so that they decide on the same bits (no pair is listed by
+/// both tests, and every stored shift is the one the allowances assumed). `build`'s
+/// candidate loop, the hot one, runs the same expressions as before the helper (in
+/// `allowances` the offset now takes a conversion and a product where it took a branch: the
+/// same bits, as the gap reads only |d|).
+#[inline(always)]
+fn min_image(a: DVec2, b: DVec2, length: f64) -> (DVec2, i8) {
+    let half = 0.5 * length;
+    let mut d = b - a;
+    let shift: i8 = if d.x > half {
+        -1
+    } else if d.x < -half {
+        1
+    } else {
+        0
+    };
+    d.x += shift as f64 * length;
+    (d, shift)
+}
+
 /// A cell list over the current positions.
 struct Cells {
     ncx: usize,
@@ -224,7 +247,6 @@ pub fn build<M: ContactModel>(
     let cells = Cells::build(&grains.pos, geo);
     let cut_extra = geo.skin;
     let length = geo.length;
-    let half = 0.5 * length;
     let ncx = cells.ncx;
     // x-cell offsets of the stencil, deduplicated for tiny domains (ncx < 3)
     let mut dxs: Vec<isize> = vec![-1, 0, 1];
@@ -281,15 +303,7 @@ pub fn build<M: ContactModel>(
                         if ju <= i {
                             continue;
                         }
-                        let mut d = pos[ju] - pi;
-                        let shift: i8 = if d.x > half {
-                            -1
-                        } else if d.x < -half {
-                            1
-                        } else {
-                            0
-                        };
-                        d.x += shift as f64 * length;
+                        let (d, shift) = min_image(pi, pos[ju], length);
                         let reach = ri + radius[ju] + cut_extra;
                         let keep = !(glued_i & (inv_mass[ju] == 0.0))
                             & (d.length_squared() < reach * reach);
@@ -354,7 +368,7 @@ pub fn build<M: ContactModel>(
         }
     }
     finalize(&mut list, model, grains);
-    list.allow2 = allowances(&list, grains, &cells, geo);
+    list.allow2 = allowances(&list, grains, &fast, &cells, geo);
     list
 }
 
@@ -371,7 +385,7 @@ fn fast_pairs(
 ) -> Vec<(u32, u32, i8)> {
     let n = grains.len();
     let (pos, radius, inv_mass) = (&grains.pos[..n], &grains.radius[..n], &grains.inv_mass[..n]);
-    let (length, half) = (geo.length, 0.5 * geo.length);
+    let length = geo.length;
     // cell rings that hold every grain within the widest reach, 2 r_max + skin + 2 e
     let widest = 2.0 * geo.max_radius + geo.skin + 2.0 * FAST_REACH;
     let rings = (widest / cells.size_x.min(cells.size_z)).ceil() as isize;
@@ -407,15 +421,7 @@ fn fast_pairs(
                     }
                     let (lo, hi) = if f < g { (f, g) } else { (g, f) };
                     // `build`'s expressions, on the pair's first grain
-                    let mut d = pos[hi] - pos[lo];
-                    let shift: i8 = if d.x > half {
-                        -1
-                    } else if d.x < -half {
-                        1
-                    } else {
-                        0
-                    };
-                    d.x += shift as f64 * length;
+                    let (d, shift) = min_image(pos[lo], pos[hi], length);
                     let reach = radius[lo] + radius[hi] + geo.skin;
                     let d2 = d.length_squared();
                     let glued = (inv_mass[lo] == 0.0) & (inv_mass[hi] == 0.0);
@@ -487,6 +493,7 @@ pub const FAST_REACH: f64 = 0.8;
 fn allowances<M: ContactModel>(
     list: &NeighborList<M>,
     grains: &Grains,
+    fast: &[bool],
     cells: &Cells,
     geo: &ListGeometry,
 ) -> Vec<f64> {
@@ -497,11 +504,9 @@ fn allowances<M: ContactModel>(
         paired[i as usize] = true;
         paired[j as usize] = true;
     }
-    let fast2 = ALLOWANCE_FAST * ALLOWANCE_FAST;
-    // the first class: allowance b
-    let slow: Vec<bool> = (0..n)
-        .map(|i| paired[i] && grains.vel[i].length_squared() <= fast2)
-        .collect();
+    // the first class: allowance b (`fast`: `build`'s classification, the one that gave
+    // the fast grains their wider pairs)
+    let slow: Vec<bool> = (0..n).map(|i| paired[i] && !fast[i]).collect();
     // (i, j) in the list (each pair is listed once, under its smaller index, in increasing
     // order of the larger: `build`)
     let listed = |i: usize, j: usize| -> bool {
@@ -509,7 +514,6 @@ fn allowances<M: ContactModel>(
         let row = &list.pj[list.first[lo] as usize..list.first[lo + 1] as usize];
         row.binary_search(&(hi as u32)).is_ok()
     };
-    let half = 0.5 * geo.length;
     (0..n)
         .map(|i| {
             if slow[i] {
@@ -540,12 +544,7 @@ fn allowances<M: ContactModel>(
                             if j == i {
                                 continue;
                             }
-                            let mut d = grains.pos[j] - pi;
-                            if d.x > half {
-                                d.x -= geo.length;
-                            } else if d.x < -half {
-                                d.x += geo.length;
-                            }
+                            let (mut d, _) = min_image(pi, grains.pos[j], geo.length);
                             // a listed pair: its other image (the stored one, the minimum
                             // image, is the kernels')
                             if paired[i] && paired[j] && listed(i, j) {

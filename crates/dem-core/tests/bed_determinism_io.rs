@@ -259,6 +259,27 @@ fn bed_file_round_trip_and_lammps_reader() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// `n` grains of diameter 0.8–1.2 d at random in x ∈ [0, `length`), z ∈ [0.5, `top`), every
+/// seventh glued, with velocities from `vel(rng, k)` (drawn between the diameter and the
+/// position, from the same generator).
+fn random_grains(
+    seed: u64,
+    n: usize,
+    length: f64,
+    top: f64,
+    mut vel: impl FnMut(&mut Uniform, usize) -> DVec2,
+) -> Grains {
+    let mut rng = Uniform::new(seed);
+    let mut g = Grains::default();
+    for k in 0..n {
+        let d = rng.range(0.8, 1.2);
+        let v = vel(&mut rng, k);
+        let p = DVec2::new(rng.range(0.0, length), rng.range(0.5, top));
+        g.push(k as u32, p, v, 0.0, d, k % 7 == 0);
+    }
+    g
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(24))]
     /// The neighbour list holds exactly the pairs within r_i + r_j + skin (minimum image in
@@ -268,21 +289,16 @@ proptest! {
     /// allowed, 3 (2 r_max + skin).
     #[test]
     fn neighbour_list_matches_brute_force(seed in 0u64..1000, n in 20usize..200, length in 4.2f64..40.0, fast_share in 0.0f64..0.5) {
-        let mut rng = Uniform::new(seed);
-        let mut g = Grains::default();
-        for k in 0..n {
-            let d = rng.range(0.8, 1.2);
-            let glued = k % 7 == 0;
+        let g = random_grains(seed, n, length, 12.0, |rng, k| {
             // a third of the fast ones just above the threshold (|v| ≤ 1 is slow)
-            let v = if !glued && rng.range(0.0, 1.0) < fast_share {
+            if k % 7 != 0 && rng.range(0.0, 1.0) < fast_share {
                 let speed = if k % 3 == 0 { rng.range(1.0, 1.01) } else { rng.range(1.0, 30.0) };
                 let angle = rng.range(0.0, std::f64::consts::TAU);
                 DVec2::new(speed * angle.cos(), speed * angle.sin())
             } else {
                 DVec2::new(rng.range(-0.7, 0.7), rng.range(-0.7, 0.7))
-            };
-            g.push(k as u32, DVec2::new(rng.range(0.0, length), rng.range(0.5, 12.0)), v, 0.0, d, glued);
-        }
+            }
+        });
         let params = DemParams { length, height: 20.0, ..Default::default() };
         let mut dem = Dem::new(spring_model(), params, g).unwrap();
         dem.evaluate_forces(&NO_GRAVITY);
@@ -328,14 +344,9 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(32))]
     #[test]
     fn allowances_keep_every_unlisted_pair_apart(seed in 0u64..10_000, n in 20usize..160, length in 4.2f64..40.0, top in 2.0f64..30.0) {
-        let mut rng = Uniform::new(seed);
-        let mut g = Grains::default();
-        for k in 0..n {
-            let d = rng.range(0.8, 1.2);
-            let fast = k % 3 == 0;
-            let v = if fast { DVec2::new(rng.range(-20.0, 20.0), rng.range(-10.0, 10.0)) } else { DVec2::new(rng.range(-0.5, 0.5), rng.range(-0.5, 0.5)) };
-            g.push(k as u32, DVec2::new(rng.range(0.0, length), rng.range(0.5, top)), v, 0.0, d, k % 7 == 0);
-        }
+        let g = random_grains(seed, n, length, top, |rng, k| {
+            if k % 3 == 0 { DVec2::new(rng.range(-20.0, 20.0), rng.range(-10.0, 10.0)) } else { DVec2::new(rng.range(-0.5, 0.5), rng.range(-0.5, 0.5)) }
+        });
         let params = DemParams { length, height: 40.0, ..Default::default() };
         let mut dem = Dem::new(spring_model(), params, g).unwrap();
         dem.evaluate_forces(&NO_GRAVITY);
