@@ -4,7 +4,8 @@
 //! the x-shift (0 or ±L) that makes x_j + shift − x_i the minimum image at build time
 //! (pairs of two glued grains are left out); a pair with a grain faster than
 //! [`ALLOWANCE_FAST`] is listed up to [`FAST_REACH`] farther, 2 [`FAST_REACH`] if both are
-//! fast (`fast_pairs`). Positions are wrapped into [0, L) only at
+//! fast, while the fast grains are at most [`FAST_SHARE_MAX`] of the mobile ones
+//! (`fast_pairs`, [`wide_lists`]). Positions are wrapped into [0, L) only at
 //! builds, so the shifts stay valid until the next build, which happens as soon as any
 //! grain has moved more than its allowance (`allowances`).
 //!
@@ -260,7 +261,11 @@ pub fn build<M: ContactModel>(
         .iter()
         .map(|v| v.length_squared() > fast2)
         .collect();
-    let extra = fast_pairs(grains, &fast, &cells, geo);
+    let extra = if wide_lists(&fast, inv_mass) {
+        fast_pairs(grains, &fast, &cells, geo)
+    } else {
+        Vec::new()
+    };
     let chunks: Vec<Vec<(u32, u32, i8)>> = (0..n)
         .into_par_iter()
         .chunks(BUILD_CHUNK)
@@ -446,6 +451,25 @@ fn fast_pairs(
     out
 }
 
+/// Whether the fast grains (`fast`) get their wider pairs at this build: only while they are
+/// at most [`FAST_SHARE_MAX`] of the mobile grains (`inv_mass` > 0).
+pub fn wide_lists(fast: &[bool], inv_mass: &[f64]) -> bool {
+    let nf = fast.iter().filter(|&&f| f).count();
+    let mobile = inv_mass.iter().filter(|&&m| m > 0.0).count();
+    nf as f64 <= FAST_SHARE_MAX * mobile as f64
+}
+
+/// The largest share of fast grains (faster than [`ALLOWANCE_FAST`]) among the mobile ones
+/// at a build for which they are given [`FAST_REACH`]'s wider pairs. A cost setting, not
+/// physics. The wider pairs pay where fast grains are few and each forces rebuilds
+/// (saltation). Where many are fast, every step pays for their extra pairs. Measured at
+/// builds: the paper-scale scene at δ = 5 % d in saltation 0.5–1.2 % fast (extra pairs
+/// 0.35 % of the list); the default scene (Θ = 0.05) median 5 %, 90th percentile 8 %,
+/// largest 21 %; a settling bed up to 85 % (extra pairs up to 88 % of the list); the
+/// criterion benches' bed 88 %, where the wider pairs made the contact-force pass 2.6–3.1×
+/// and a build 2.7–4.8× as costly (README, "Performance").
+pub const FAST_SHARE_MAX: f64 = 0.1;
+
 /// How far beyond the skin (d) a grain faster than [`ALLOWANCE_FAST`] at a build is listed
 /// with its neighbours: a pair with a fast grain is listed up to a gap of skin + FAST_REACH
 /// (skin + 2 FAST_REACH if both are fast). A cost setting, not physics (the list holds every
@@ -454,7 +478,8 @@ fn fast_pairs(
 /// pair, from ≥ skin to ≥ skin + FAST_REACH (in a narrow domain a listed pair's other image
 /// can be nearer). The fast grains are few in saltation (those in flight and the impacting
 /// and ejected ones); where many grains are fast (a dense collisional layer, a settling
-/// bed) the list grows by their extra pairs, several per fast grain.
+/// bed) the list would grow by their extra pairs, several per fast grain, so above
+/// [`FAST_SHARE_MAX`] of the mobile grains no grain gets them ([`wide_lists`]).
 pub const FAST_REACH: f64 = 0.8;
 
 /// How far each grain may move before the list must be rebuilt.

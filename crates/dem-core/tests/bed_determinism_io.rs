@@ -7,7 +7,7 @@ use saltus_dem_core::bed::{self, BedSpec, Polydispersity, Uniform};
 use saltus_dem_core::io::{
     BinReader, BinWriter, load_bed, read_lammps_data, read_state, save_bed, write_state,
 };
-use saltus_dem_core::neighbor::{ALLOWANCE_FAST, FAST_REACH};
+use saltus_dem_core::neighbor::{ALLOWANCE_FAST, FAST_REACH, FAST_SHARE_MAX};
 use saltus_dem_core::{DVec2, Dem, DemParams, Grains, Gravity, LinearSpringDashpot, Tangential};
 
 fn spring_model() -> saltus_dem_core::contact::Linear {
@@ -198,8 +198,13 @@ fn identical_for_any_thread_count() {
 /// skin (`neighbor::fast_pairs`): its allowance grew, and the rebuilds moved again. The
 /// touching pairs and their order are the same whatever the list's extra pairs, and with
 /// `FAST_REACH = 0.0` this test reproduced 0x639c_61e5_8956_188c bit for bit (a one-off
-/// local check during that change).
-const GOLDEN_STATE_HASH: u64 = 0xdb7c_8696_5c67_255d;
+/// local check during that change). Then 0xdb7c_8696_5c67_255d until the wider pairs were
+/// given only while the fast grains are at most `FAST_SHARE_MAX` of the mobile ones
+/// (`neighbor::wide_lists`): this system's grains start at up to 1.8 √(g̃d) and its builds
+/// are all above that share, so it is back to the lists, and the hash, of before the wider
+/// pairs. (The wider pairs are checked by `neighbour_list_matches_brute_force` and
+/// `allowances_of_a_grain_in_flight_and_of_a_fast_grain_in_contact`.)
+const GOLDEN_STATE_HASH: u64 = 0x639c_61e5_8956_188c;
 
 /// Export → binary file → import continues bitwise identically (tangential histories and
 /// neighbour lists included).
@@ -284,11 +289,12 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(24))]
     /// The neighbour list holds exactly the pairs within r_i + r_j + skin (minimum image in
     /// x, with that image's shift), and with a grain faster than `ALLOWANCE_FAST` those within
-    /// `FAST_REACH` more per fast grain of the pair, found by brute force, for random
+    /// `FAST_REACH` more per fast grain of the pair while at most `FAST_SHARE_MAX` of the
+    /// mobile grains are fast (a third of the cases or so: both sides), found by brute force, for random
     /// positions including across the periodic edge, in domains from the least length
     /// allowed, 3 (2 r_max + skin).
     #[test]
-    fn neighbour_list_matches_brute_force(seed in 0u64..1000, n in 20usize..200, length in 4.2f64..40.0, fast_share in 0.0f64..0.5) {
+    fn neighbour_list_matches_brute_force(seed in 0u64..1000, n in 20usize..200, length in 4.2f64..40.0, fast_share in 0.0f64..0.3) {
         let g = random_grains(seed, n, length, 12.0, |rng, k| {
             // a third of the fast ones just above the threshold (|v| ≤ 1 is slow)
             if k % 7 != 0 && rng.range(0.0, 1.0) < fast_share {
@@ -308,6 +314,11 @@ proptest! {
         let mut found: Vec<(u32, u32, i8)> = (0..list.len()).map(|k| (list.pi[k], list.pj[k], list.shift[k])).collect();
         found.sort_unstable();
         let mut brute = Vec::new();
+        let fast = |k: usize| gr.vel[k].length_squared() > ALLOWANCE_FAST * ALLOWANCE_FAST;
+        // the wider pairs only while at most FAST_SHARE_MAX of the mobile grains are fast
+        let nf = (0..gr.len()).filter(|&k| fast(k)).count();
+        let mobile = (0..gr.len()).filter(|&k| !gr.is_glued(k)).count();
+        let wide = nf as f64 <= FAST_SHARE_MAX * mobile as f64;
         for i in 0..gr.len() {
             for j in i + 1..gr.len() {
                 if gr.is_glued(i) && gr.is_glued(j) { continue; }
@@ -316,8 +327,7 @@ proptest! {
                 let shift = -(dx / length).round();
                 dx += shift * length;
                 let dz = gr.pos[j].y - gr.pos[i].y;
-                let fast = |k: usize| gr.vel[k].length_squared() > ALLOWANCE_FAST * ALLOWANCE_FAST;
-                let e = FAST_REACH * (fast(i) as u8 + fast(j) as u8) as f64;
+                let e = if wide { FAST_REACH * (fast(i) as u8 + fast(j) as u8) as f64 } else { 0.0 };
                 let reach = gr.radius[i] + gr.radius[j] + params.skin + e;
                 if dx * dx + dz * dz < reach * reach { brute.push((i as u32, j as u32, shift as i8)); }
             }
@@ -424,9 +434,32 @@ fn allowances_of_a_grain_in_flight_and_of_a_fast_grain_in_contact() {
     dem.evaluate_forces(&NO_GRAVITY);
     assert!((by_id(&dem, 2) - 2.4).abs() < 1e-12, "{}", by_id(&dem, 2));
     assert!((by_id(&dem, 0) - 0.1).abs() < 1e-15);
-    // contact: pairs (0, 1) and (2, 3) at gaps of 0.05 d, 0.5 d between grains 1 and 2
-    for (v1, expected, pairs) in [(0.5, 0.1, 2), (5.0, 1.45, 3)] {
+    // contact: pairs (0, 1) and (2, 3) at gaps of 0.05 d, 0.5 d between grains 1 and 2;
+    // with 12 slow grains far away (1 fast grain in 16 mobile ones: the wider pairs are on),
+    // and without them (1 in 4, above FAST_SHARE_MAX: grain 1's bound is then its gap of
+    // 0.5 d to the unlisted grain 2, less grain 2's b)
+    assert!(1.0 / 16.0 <= FAST_SHARE_MAX && 1.0 / 4.0 > FAST_SHARE_MAX);
+    for (v1, far, expected, pairs) in [
+        (0.5, true, 0.1, 2),
+        (5.0, true, 1.45, 3),
+        (5.0, false, 0.4, 2),
+    ] {
         let mut g = Grains::default();
+        if far {
+            // two rows 2.5 d apart, 1.5 d apart in each row: no pairs, and at least 4.9 d
+            // from grains 0–3
+            for k in 0..12 {
+                let (x, z) = (11.0 + 1.5 * (k % 6) as f64, 0.5 + 2.5 * (k / 6) as f64);
+                g.push(
+                    10 + k as u32,
+                    DVec2::new(x, z),
+                    DVec2::ZERO,
+                    0.0,
+                    1.0,
+                    false,
+                );
+            }
+        }
         g.push(0, DVec2::new(5.0, 0.5), DVec2::ZERO, 0.0, 1.0, false);
         g.push(
             1,
@@ -442,12 +475,16 @@ fn allowances_of_a_grain_in_flight_and_of_a_fast_grain_in_contact() {
         dem.evaluate_forces(&NO_GRAVITY);
         assert!(
             (by_id(&dem, 1) - expected).abs() < 1e-12,
-            "speed {v1}: {}",
+            "speed {v1}, far grains {far}: {}",
             by_id(&dem, 1)
         );
         assert!((by_id(&dem, 2) - 0.1).abs() < 1e-15);
-        // (0, 1) and (2, 3); and (1, 2) at 0.5 d when grain 1 is fast
-        assert_eq!(dem.neighbor_list().len(), pairs, "speed {v1}");
+        // (0, 1) and (2, 3); and (1, 2) at 0.5 d when grain 1 is fast and the wider pairs on
+        assert_eq!(
+            dem.neighbor_list().len(),
+            pairs,
+            "speed {v1}, far grains {far}"
+        );
     }
     // a narrow domain (L = 3.6 d, the least allowed: 3 × (d + skin)): two fast grains in
     // contact high above a lone grain are listed through their minimum image (gap 0); their
