@@ -135,7 +135,7 @@ pub fn wrap_x(x: f64, length: f64) -> f64 {
 /// the list's images: [`build`]'s skin test, `fast_pairs`' wider test and `allowances`'
 /// gaps all take it from here, so that they decide on the same bits (no pair is listed by
 /// both tests, and every stored shift is the one the allowances assumed). `build`'s
-/// candidate loop, the hot one, runs the same expressions as before the helper (in
+/// candidate loop, the hot one, runs the same operations as before the helper (in
 /// `allowances` the offset now takes a conversion and a product where it took a branch: the
 /// same bits, as the gap reads only |d|).
 #[inline(always)]
@@ -529,8 +529,8 @@ fn allowances<M: ContactModel>(
         paired[i as usize] = true;
         paired[j as usize] = true;
     }
-    // the first class: allowance b (`fast`: `build`'s classification, the one that gave
-    // the fast grains their wider pairs)
+    // the first class: allowance b (`fast`: `build`'s classification, the one that decided
+    // the wider pairs, where they were given)
     let slow: Vec<bool> = (0..n).map(|i| paired[i] && !fast[i]).collect();
     // (i, j) in the list (each pair is listed once, under its smaller index, in increasing
     // order of the larger: `build`)

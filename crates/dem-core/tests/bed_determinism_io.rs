@@ -202,8 +202,10 @@ fn identical_for_any_thread_count() {
 /// given only while the fast grains are at most `FAST_SHARE_MAX` of the mobile ones
 /// (`neighbor::wide_lists`): this system's grains start at up to 1.8 √(g̃d) and its builds
 /// are all above that share, so it is back to the lists, and the hash, of before the wider
-/// pairs. (The wider pairs are checked by `neighbour_list_matches_brute_force` and
-/// `allowances_of_a_grain_in_flight_and_of_a_fast_grain_in_contact`.)
+/// pairs (a one-off log of its 78 builds during that change: 38–81 % of the mobile grains
+/// fast; the hash alone does not show it, as it covers the state, not the list). The
+/// wider pairs are checked by `neighbour_list_matches_brute_force`, its fixed cases, and the
+/// allowance tests.
 const GOLDEN_STATE_HASH: u64 = 0x639c_61e5_8956_188c;
 
 /// Export → binary file → import continues bitwise identically (tangential histories and
@@ -285,6 +287,92 @@ fn random_grains(
     g
 }
 
+/// `neighbour_list_matches_brute_force` for one case: the list's (first grain, second grain,
+/// shift) against the brute force's; also whether the wider pairs were in play (on, with
+/// fast grains).
+fn list_against_brute_force(
+    seed: u64,
+    n: usize,
+    length: f64,
+    fast_share: f64,
+) -> Result<bool, TestCaseError> {
+    let g = random_grains(seed, n, length, 12.0, |rng, k| {
+        // a third of the fast ones just above the threshold (|v| ≤ 1 is slow)
+        if k % 7 != 0 && rng.range(0.0, 1.0) < fast_share {
+            let speed = if k % 3 == 0 {
+                rng.range(1.0, 1.01)
+            } else {
+                rng.range(1.0, 30.0)
+            };
+            let angle = rng.range(0.0, std::f64::consts::TAU);
+            DVec2::new(speed * angle.cos(), speed * angle.sin())
+        } else {
+            DVec2::new(rng.range(-0.7, 0.7), rng.range(-0.7, 0.7))
+        }
+    });
+    let params = DemParams {
+        length,
+        height: 20.0,
+        ..Default::default()
+    };
+    let mut dem = Dem::new(spring_model(), params, g).unwrap();
+    dem.evaluate_forces(&NO_GRAVITY);
+    let list = dem.neighbor_list();
+    let gr = dem.grains();
+    // (first grain, second grain, periodic shift of the second) in the list's index space
+    let mut found: Vec<(u32, u32, i8)> = (0..list.len())
+        .map(|k| (list.pi[k], list.pj[k], list.shift[k]))
+        .collect();
+    found.sort_unstable();
+    let mut brute = Vec::new();
+    let fast = |k: usize| gr.vel[k].length_squared() > ALLOWANCE_FAST * ALLOWANCE_FAST;
+    // the wider pairs only while at most FAST_SHARE_MAX of the mobile grains are fast
+    let nf = (0..gr.len()).filter(|&k| fast(k)).count();
+    let mobile = (0..gr.len()).filter(|&k| !gr.is_glued(k)).count();
+    let wide = nf as f64 <= FAST_SHARE_MAX * mobile as f64;
+    for i in 0..gr.len() {
+        for j in i + 1..gr.len() {
+            if gr.is_glued(i) && gr.is_glued(j) {
+                continue;
+            }
+            let mut dx = gr.pos[j].x - gr.pos[i].x;
+            // the image that makes x_j + shift L − x_i the minimum one
+            let shift = -(dx / length).round();
+            dx += shift * length;
+            let dz = gr.pos[j].y - gr.pos[i].y;
+            let e = if wide {
+                FAST_REACH * (fast(i) as u8 + fast(j) as u8) as f64
+            } else {
+                0.0
+            };
+            let reach = gr.radius[i] + gr.radius[j] + params.skin + e;
+            if dx * dx + dz * dz < reach * reach {
+                brute.push((i as u32, j as u32, shift as i8));
+            }
+        }
+    }
+    brute.sort_unstable();
+    prop_assert_eq!(found, brute);
+    Ok(wide && nf > 0)
+}
+
+/// The case proptest once shrank a failure to (seed 63, L = 4.2 d, the least length: the
+/// wrapped-column branch), now on both sides of `FAST_SHARE_MAX` (its saved seed no longer
+/// gives the same fast share), and more narrow and wide domains with few fast grains, so that
+/// the wider pairs are checked on every run.
+#[test]
+fn neighbour_list_matches_brute_force_fixed_cases() {
+    assert!(list_against_brute_force(63, 42, 4.2, 0.05).unwrap());
+    assert!(!list_against_brute_force(63, 42, 4.2, 0.42).unwrap());
+    let mut wide = 0;
+    for seed in 0..20 {
+        for length in [4.2, 5.0, 12.0] {
+            wide += list_against_brute_force(seed, 120, length, 0.06).unwrap() as u32;
+        }
+    }
+    assert!(wide >= 30, "the wider pairs on in only {wide} of 60 cases");
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(24))]
     /// The neighbour list holds exactly the pairs within r_i + r_j + skin (minimum image in
@@ -295,45 +383,7 @@ proptest! {
     /// allowed, 3 (2 r_max + skin).
     #[test]
     fn neighbour_list_matches_brute_force(seed in 0u64..1000, n in 20usize..200, length in 4.2f64..40.0, fast_share in 0.0f64..0.3) {
-        let g = random_grains(seed, n, length, 12.0, |rng, k| {
-            // a third of the fast ones just above the threshold (|v| ≤ 1 is slow)
-            if k % 7 != 0 && rng.range(0.0, 1.0) < fast_share {
-                let speed = if k % 3 == 0 { rng.range(1.0, 1.01) } else { rng.range(1.0, 30.0) };
-                let angle = rng.range(0.0, std::f64::consts::TAU);
-                DVec2::new(speed * angle.cos(), speed * angle.sin())
-            } else {
-                DVec2::new(rng.range(-0.7, 0.7), rng.range(-0.7, 0.7))
-            }
-        });
-        let params = DemParams { length, height: 20.0, ..Default::default() };
-        let mut dem = Dem::new(spring_model(), params, g).unwrap();
-        dem.evaluate_forces(&NO_GRAVITY);
-        let list = dem.neighbor_list();
-        let gr = dem.grains();
-        // (first grain, second grain, periodic shift of the second) in the list's index space
-        let mut found: Vec<(u32, u32, i8)> = (0..list.len()).map(|k| (list.pi[k], list.pj[k], list.shift[k])).collect();
-        found.sort_unstable();
-        let mut brute = Vec::new();
-        let fast = |k: usize| gr.vel[k].length_squared() > ALLOWANCE_FAST * ALLOWANCE_FAST;
-        // the wider pairs only while at most FAST_SHARE_MAX of the mobile grains are fast
-        let nf = (0..gr.len()).filter(|&k| fast(k)).count();
-        let mobile = (0..gr.len()).filter(|&k| !gr.is_glued(k)).count();
-        let wide = nf as f64 <= FAST_SHARE_MAX * mobile as f64;
-        for i in 0..gr.len() {
-            for j in i + 1..gr.len() {
-                if gr.is_glued(i) && gr.is_glued(j) { continue; }
-                let mut dx = gr.pos[j].x - gr.pos[i].x;
-                // the image that makes x_j + shift L − x_i the minimum one
-                let shift = -(dx / length).round();
-                dx += shift * length;
-                let dz = gr.pos[j].y - gr.pos[i].y;
-                let e = if wide { FAST_REACH * (fast(i) as u8 + fast(j) as u8) as f64 } else { 0.0 };
-                let reach = gr.radius[i] + gr.radius[j] + params.skin + e;
-                if dx * dx + dz * dz < reach * reach { brute.push((i as u32, j as u32, shift as i8)); }
-            }
-        }
-        brute.sort_unstable();
-        prop_assert_eq!(found, brute);
+        list_against_brute_force(seed, n, length, fast_share)?;
     }
 }
 
@@ -353,9 +403,11 @@ fn allowances_of(dem: &Dem<saltus_dem_core::contact::Linear>) -> Vec<f64> {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(32))]
     #[test]
-    fn allowances_keep_every_unlisted_pair_apart(seed in 0u64..10_000, n in 20usize..160, length in 4.2f64..40.0, top in 2.0f64..30.0) {
-        let g = random_grains(seed, n, length, top, |rng, k| {
-            if k % 3 == 0 { DVec2::new(rng.range(-20.0, 20.0), rng.range(-10.0, 10.0)) } else { DVec2::new(rng.range(-0.5, 0.5), rng.range(-0.5, 0.5)) }
+    fn allowances_keep_every_unlisted_pair_apart(seed in 0u64..10_000, n in 20usize..160, length in 4.2f64..40.0, top in 2.0f64..30.0, fast_share in 0.0f64..0.3) {
+        // a drawn share of fast grains: below FAST_SHARE_MAX (the wider pairs on) in about a
+        // third of the cases
+        let g = random_grains(seed, n, length, top, |rng, _| {
+            if rng.range(0.0, 1.0) < fast_share { DVec2::new(rng.range(-20.0, 20.0), rng.range(-10.0, 10.0)) } else { DVec2::new(rng.range(-0.5, 0.5), rng.range(-0.5, 0.5)) }
         });
         let params = DemParams { length, height: 40.0, ..Default::default() };
         let mut dem = Dem::new(spring_model(), params, g).unwrap();
@@ -401,10 +453,12 @@ proptest! {
 ///   half the gap to the nearest grain, gave 1.25 d: a descending grain rebuilt the list at
 ///   every halving of its gap);
 /// * a grain with a pair gets b when slow, and when faster than `ALLOWANCE_FAST` the bound
-///   from the nearest grain outside the list. A fast grain is listed with the grains within
-///   skin + `FAST_REACH` (= 1.0 d) of gap: its neighbour at 0.5 d of gap is listed, and the
-///   nearest one outside the list, a slow grain with a pair at 1.55 d of gap, gives
-///   1.55 − b = 1.45 d (without the wider reach, the neighbour at 0.5 d gave 0.4 d);
+///   from the nearest grain outside the list. While at most `FAST_SHARE_MAX` of the mobile
+///   grains are fast, a fast grain is listed with the grains within skin + `FAST_REACH`
+///   (= 1.0 d) of gap: its neighbour at 0.5 d of gap is listed, and the nearest one outside
+///   the list, a slow grain with a pair at 1.55 d of gap, gives 1.55 − b = 1.45 d; above
+///   that share (also when glued grains would bring it below, were they counted), the
+///   neighbour at 0.5 d gives 0.4 d;
 /// * a listed pair's other periodic image counts as a pair left out.
 #[test]
 fn allowances_of_a_grain_in_flight_and_of_a_fast_grain_in_contact() {
@@ -438,16 +492,19 @@ fn allowances_of_a_grain_in_flight_and_of_a_fast_grain_in_contact() {
     // with 12 slow grains far away (1 fast grain in 16 mobile ones: the wider pairs are on),
     // and without them (1 in 4, above FAST_SHARE_MAX: grain 1's bound is then its gap of
     // 0.5 d to the unlisted grain 2, less grain 2's b)
-    assert!(1.0 / 16.0 <= FAST_SHARE_MAX && 1.0 / 4.0 > FAST_SHARE_MAX);
-    for (v1, far, expected, pairs) in [
-        (0.5, true, 0.1, 2),
-        (5.0, true, 1.45, 3),
-        (5.0, false, 0.4, 2),
+    // (and with the 12 far grains glued: 1 fast in 4 mobile, though 1 in 16 grains)
+    const { assert!(1.0 / 16.0 <= FAST_SHARE_MAX && 1.0 / 4.0 > FAST_SHARE_MAX) };
+    for (v1, far, far_glued, expected, pairs) in [
+        (0.5, true, false, 0.1, 2),
+        (5.0, true, false, 1.45, 3),
+        (5.0, false, false, 0.4, 2),
+        (5.0, true, true, 0.4, 2),
     ] {
         let mut g = Grains::default();
         if far {
-            // two rows 2.5 d apart, 1.5 d apart in each row: no pairs, and at least 4.9 d
-            // from grains 0–3
+            // two rows 2.5 d apart, 1.5 d apart in each row: no pairs among them, none with
+            // grains 0–3 (the nearest, grain 3, is 1.4 d of gap away), and 3.95 d of gap
+            // from grain 1, beyond its allowance
             for k in 0..12 {
                 let (x, z) = (11.0 + 1.5 * (k % 6) as f64, 0.5 + 2.5 * (k / 6) as f64);
                 g.push(
@@ -456,7 +513,7 @@ fn allowances_of_a_grain_in_flight_and_of_a_fast_grain_in_contact() {
                     DVec2::ZERO,
                     0.0,
                     1.0,
-                    false,
+                    far_glued,
                 );
             }
         }
@@ -475,7 +532,7 @@ fn allowances_of_a_grain_in_flight_and_of_a_fast_grain_in_contact() {
         dem.evaluate_forces(&NO_GRAVITY);
         assert!(
             (by_id(&dem, 1) - expected).abs() < 1e-12,
-            "speed {v1}, far grains {far}: {}",
+            "speed {v1}, far grains {far} (glued {far_glued}): {}",
             by_id(&dem, 1)
         );
         assert!((by_id(&dem, 2) - 0.1).abs() < 1e-15);
@@ -483,7 +540,7 @@ fn allowances_of_a_grain_in_flight_and_of_a_fast_grain_in_contact() {
         assert_eq!(
             dem.neighbor_list().len(),
             pairs,
-            "speed {v1}, far grains {far}"
+            "speed {v1}, far grains {far} (glued {far_glued})"
         );
     }
     // a narrow domain (L = 3.6 d, the least allowed: 3 × (d + skin)): two fast grains in

@@ -1,8 +1,9 @@
 //! When and how the neighbour list is rebuilt.
 //!
-//! The list holds every pair within r_i + r_j + skin at its build (and a pair with a grain
-//! faster than `neighbor::ALLOWANCE_FAST` up to `neighbor::FAST_REACH` farther per fast
-//! grain). It stays valid while every
+//! The list holds every pair within r_i + r_j + skin at its build (and, while at most
+//! `neighbor::FAST_SHARE_MAX` of the mobile grains are fast, a pair with a grain faster than
+//! `neighbor::ALLOWANCE_FAST` up to `neighbor::FAST_REACH` farther per fast grain). It stays
+//! valid while every
 //! grain's true displacement since the build is within its allowance (half the skin for a
 //! slow grain with a pair; for a grain in flight or a fast one, the bound its neighbours
 //! outside the list leave it: `neighbor::allowances`). The displacements are measured from
