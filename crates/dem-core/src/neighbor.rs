@@ -261,7 +261,7 @@ pub fn build<M: ContactModel>(
         .iter()
         .map(|v| v.length_squared() > fast2)
         .collect();
-    let extra = if wide_lists(&fast, inv_mass) {
+    let extra = if wide_lists(&fast, n - grains.glued_count()) {
         fast_pairs(grains, &fast, &cells, geo)
     } else {
         Vec::new()
@@ -451,11 +451,11 @@ fn fast_pairs(
     out
 }
 
-/// Whether the fast grains (`fast`) get their wider pairs at this build: only while they are
-/// at most [`FAST_SHARE_MAX`] of the mobile grains (`inv_mass` > 0).
-pub fn wide_lists(fast: &[bool], inv_mass: &[f64]) -> bool {
+/// Whether the fast grains (`fast`; glued grains, at rest, are never fast) get their wider
+/// pairs at this build: only while they are at most [`FAST_SHARE_MAX`] of the `mobile`
+/// grains.
+pub fn wide_lists(fast: &[bool], mobile: usize) -> bool {
     let nf = fast.iter().filter(|&&f| f).count();
-    let mobile = inv_mass.iter().filter(|&&m| m > 0.0).count();
     nf as f64 <= FAST_SHARE_MAX * mobile as f64
 }
 
