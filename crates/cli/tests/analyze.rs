@@ -145,7 +145,17 @@ fn analyze_re_averages_runs_over_a_common_window() {
         runs[0]["window"],
         serde_json::json!({"t0": 110.0, "t1": 125.5, "origin": 0.0, "from_start": false})
     );
-    assert!(out.join("runs.csv").exists());
+    // runs.csv names the window on the run's line (the last two columns, simulated times)
+    let csv = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert!(
+        lines
+            .next()
+            .unwrap()
+            .ends_with(",window_from [sqrt(d/g~)],window_to [sqrt(d/g~)]"),
+        "{csv}"
+    );
+    assert!(lines.next().unwrap().ends_with(",110,125.5"), "{csv}");
     assert!(!dir.join("records.json").exists());
     for (w, says) in [
         ("125:110", "must be below"),
@@ -177,6 +187,11 @@ fn analyze_re_averages_runs_over_a_common_window() {
     .unwrap();
     assert_eq!(rel["records"][0]["q"]["value"].as_f64(), Some(17.75));
     assert_eq!(rel["records"][0]["window"]["origin"].as_f64(), Some(100.0));
+    // counted from the start of averaging, runs.csv gives the window in simulated time
+    let csv =
+        std::fs::read_to_string(dir.join("analysis-window-from-start-10-25.5/runs.csv")).unwrap();
+    let row = csv.lines().nth(1).unwrap();
+    assert!(row.ends_with(",110,125.5"), "{csv}");
     let recs = out.join("records.json");
     let (code, _, e) = saltus(&["analyze", recs.to_str().unwrap(), "--window", "110:125.5"]);
     assert_ne!(code, 0);

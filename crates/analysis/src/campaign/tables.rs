@@ -112,15 +112,19 @@ impl CampaignAnalysis {
         json!({"format": "saltus-campaign-thresholds", "version": 1, "conditions": conds})
     }
 
-    /// `runs.csv`: one line per run with its verdict.
+    /// `runs.csv`: one line per run with its verdict. The last two columns name the window
+    /// the averages were taken over when it is not the run's own: the common window of
+    /// `saltus analyze --window` ([`RunRecord::window`]), as simulated times from and to
+    /// (√(d/g̃)); empty for the run's own window, which `t_stationary` and `averaged_kept`
+    /// describe.
     pub fn runs_csv(&self, records: &[RunRecord]) -> String {
         let mut t = String::from(
-            "id,condition,s,Ga,Theta,D_star,status,stationary,Q [rho_p d sqrt(g~ d)],Q_err,tau_g0 [rho_p g~ d],tau_g0_err,hop_height [d],z_bar [d],tau_f_surface [rho_p g~ d],raw_balance [1],t_stationary [sqrt(d/g~)],averaged_kept [sqrt(d/g~)],wall [s],regime_at_Theta,ceased,used,excluded\n",
+            "id,condition,s,Ga,Theta,D_star,status,stationary,Q [rho_p d sqrt(g~ d)],Q_err,tau_g0 [rho_p g~ d],tau_g0_err,hop_height [d],z_bar [d],tau_f_surface [rho_p g~ d],raw_balance [1],t_stationary [sqrt(d/g~)],averaged_kept [sqrt(d/g~)],wall [s],regime_at_Theta,ceased,used,excluded,window_from [sqrt(d/g~)],window_to [sqrt(d/g~)]\n",
         );
         for (v, r) in self.runs.iter().zip(records) {
             let _ = writeln!(
                 t,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 r.id,
                 csv_field(&v.condition),
                 r.s,
@@ -144,6 +148,8 @@ impl CampaignAnalysis {
                 csv_field(v.ceased.as_deref().unwrap_or("")),
                 v.used,
                 csv_field(v.excluded.as_deref().unwrap_or("")),
+                o(r.window.map(|w| w.origin + w.t0)),
+                o(r.window.map(|w| w.origin + w.t1)),
             );
         }
         t
