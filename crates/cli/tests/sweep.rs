@@ -143,6 +143,35 @@ fn a_tiny_campaign_runs_end_to_end_and_is_never_redone() {
             "{f}"
         );
     }
+    // a campaign that adds a run: refused without --extend, before anything is written
+    let stamps: Vec<_> = st.iter().map(|(id, _)| stamp(id)).collect();
+    let c4 = write_campaign(&dir, 2.0, "theta: List([0.03, 0.05, 0.08, 0.12])");
+    let (code, o, e) = saltus(&["sweep", s(&c4), "--out", s(&out)]);
+    assert_ne!(code, 0, "{o}\n{e}");
+    assert!(e.contains("new runs:") && e.contains("--extend"), "{e}");
+    assert_eq!(states(&out).len(), 3);
+    assert_eq!(std::fs::read_dir(out.join("runs")).unwrap().count(), 3);
+    // with --extend only the new run runs; the finished ones are neither redone nor rewritten
+    let (code, o, e) = saltus(&["sweep", s(&c4), "--out", s(&out), "--extend"]);
+    assert_eq!(code, 0, "{o}\n{e}");
+    assert!(o.contains("runs 4/4 done"), "{o}");
+    assert_eq!(e.matches("start ").count(), 1, "{e}");
+    let st4 = states(&out);
+    assert_eq!(st4.len(), 4);
+    assert!(st4.iter().all(|(_, s)| s == "done"), "{st4:?}");
+    assert_eq!(
+        stamps,
+        st.iter().map(|(id, _)| stamp(id)).collect::<Vec<_>>()
+    );
+    // --extend only adds: a campaign that drops a run is refused with it, naming the run
+    let c2 = write_campaign(&dir, 2.0, "theta: List([0.03, 0.05, 0.08])");
+    let (code, o, e) = saltus(&["sweep", s(&c2), "--out", s(&out), "--extend"]);
+    assert_ne!(code, 0, "{o}\n{e}");
+    assert!(
+        e.contains("runs in the directory but not in the campaign"),
+        "{e}"
+    );
+    assert_eq!(states(&out).len(), 4);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
