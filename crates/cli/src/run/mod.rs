@@ -210,9 +210,9 @@ pub fn run(args: &RunArgs) -> Result<i32> {
             let plan = if ck.exists() {
                 // a checkpoint that cannot be read, or that belongs to another scene, fails
                 // the run (recorded in status.json, as a failed resume always was), unless
-                // it finished: that record stays. (A duration refused below is refused
-                // from the checkpoint's header alone: a damaged body is then reported by
-                // the next resume.)
+                // it finished: that record stays. (Damage anywhere in the file is found
+                // first, by its checksum, even where the duration asked is then refused:
+                // tests/bad_inputs/checkpoints/checkpoint_body_bit_flip_*.case.)
                 let fail = |e: anyhow::Error| -> anyhow::Error {
                     if !finished {
                         let _ = Status::new(dir).write("failed", &format!("{e:#}"), f64::NAN);
