@@ -112,11 +112,15 @@ impl CampaignAnalysis {
         json!({"format": "saltus-campaign-thresholds", "version": 1, "conditions": conds})
     }
 
-    /// `runs.csv`: one line per run with its verdict. The last two columns name the window
-    /// the averages were taken over when it is not the run's own: the common window of
-    /// `saltus analyze --window` ([`RunRecord::window`]), as simulated times from and to
-    /// (√(d/g̃)); empty for the run's own window, which `t_stationary` and `averaged_kept`
-    /// describe.
+    /// `runs.csv`: one line per run with its verdict. The last two columns name the common
+    /// window of `saltus analyze --window` ([`RunRecord::window`]) when the line was
+    /// re-averaged over it, as simulated times from and to (√(d/g̃)); they are empty for a
+    /// line averaged over the run's own window, which `t_stationary` and `averaged_kept`
+    /// describe. On a re-averaged line, `Q`, `tau_g0` (with their errors), `stationary` and
+    /// the cessation verdict are the window's, and `t_stationary` and `averaged_kept` hold
+    /// the window's first sample and the span to its last ([`RunRecord::rewindow`]);
+    /// `hop_height`, `z_bar`, `tau_f_surface` and `raw_balance` stay the run's own, over the
+    /// window its `summary.json` names.
     pub fn runs_csv(&self, records: &[RunRecord]) -> String {
         let mut t = String::from(
             "id,condition,s,Ga,Theta,D_star,status,stationary,Q [rho_p d sqrt(g~ d)],Q_err,tau_g0 [rho_p g~ d],tau_g0_err,hop_height [d],z_bar [d],tau_f_surface [rho_p g~ d],raw_balance [1],t_stationary [sqrt(d/g~)],averaged_kept [sqrt(d/g~)],wall [s],regime_at_Theta,ceased,used,excluded,window_from [sqrt(d/g~)],window_to [sqrt(d/g~)]\n",
