@@ -176,6 +176,14 @@ fn run_case(c: &Case, dir: &Path) -> Result<(), String> {
             "flip" => {
                 let at: usize = words.next().unwrap().parse().unwrap();
                 let mut bytes = std::fs::read(&target).unwrap();
+                // a file shorter than the case expects is the case's own error: say which
+                assert!(
+                    at < bytes.len(),
+                    "{}: flip at byte {at}, but {} holds {} bytes",
+                    c.path.display(),
+                    target.display(),
+                    bytes.len()
+                );
                 bytes[at] ^= 0x5a;
                 std::fs::write(&target, &bytes).unwrap();
             }
