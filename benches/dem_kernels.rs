@@ -31,8 +31,8 @@ mod wind;
 /// contacts per grain, like a settled bed) over a glued layer, with small random velocities.
 ///
 /// Not a saltation bed: the compressed lattice springs apart, and after the 50 steps the
-/// benches run first, 88 % of its grains (8 792 of 9 992 at n = 10⁴, logged once in stop 28)
-/// are faster than `neighbor::ALLOWANCE_FAST`. The `neighbour_*` and `contact_forces` numbers
+/// benches run first, 8 792 of its 9 992 grains at n = 10⁴ (logged once in stop 28; 88 % of
+/// all, nearly all of the mobile ones) are faster than `neighbor::ALLOWANCE_FAST`. The `neighbour_*` and `contact_forces` numbers
 /// therefore describe a dense collisional regime, in which the wider lists for fast grains
 /// are off (more than `neighbor::FAST_SHARE_MAX` of the mobile grains are fast); a saltation
 /// run's builds are 0.5–1.2 % fast (the paper-scale scene) and keep them. Kept as it is
