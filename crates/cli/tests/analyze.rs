@@ -103,7 +103,8 @@ fn the_committed_tables_hold_the_generating_thresholds() {
 /// Q = 10 ... 25.5 of the window 110:125.5 to 17.75 exactly (and of 10:25.5 counted from
 /// its start of averaging); run `b`, whose series ends at t = 112, is left out with a
 /// message naming it; the records go to the window's own
-/// directory and DIR/records.json is not written. Bad windows and a records file are refused.
+/// directory and DIR/records.json is not written. A window whose edges fall between samples
+/// (110.3:125.7) tells its edges from its first and last samples in runs.csv. Bad windows and a records file are refused.
 #[test]
 fn analyze_re_averages_runs_over_a_common_window() {
     let dir = std::env::temp_dir().join(format!("saltus-analyze-window-{}", std::process::id()));
@@ -116,7 +117,7 @@ fn analyze_re_averages_runs_over_a_common_window() {
         let summary = serde_json::json!({
             "status": "finished",
             "condition": {"s": {"value": 2000.0}, "Ga": {"value": 10.0}, "Theta": {"value": 0.02}},
-            "results": {"Q": {"value": 1.0, "error": 0.1}},
+            "results": {"Q": {"value": 1.0, "error": 0.1}, "hop_height": {"value": 3.0}},
         });
         std::fs::write(run.join("summary.json"), summary.to_string()).unwrap();
         let mut ts = String::from(header);
@@ -156,6 +157,28 @@ fn analyze_re_averages_runs_over_a_common_window() {
         "{csv}"
     );
     assert!(lines.next().unwrap().ends_with(",110,125.5"), "{csv}");
+    // edges between samples: the window's columns give the edges asked for, t_stationary and
+    // averaged_kept its first sample (110.5) and the span to its last (125.5), Q the mean of
+    // Q = 10.5 ... 25.5; the hop height stays the run's own
+    let (code, o, e) = saltus(&["analyze", d, "--window", "110.3:125.7", "--no-figures"]);
+    assert_eq!(code, 0, "{o}{e}");
+    let csv = std::fs::read_to_string(dir.join("analysis-window-110.3-125.7/runs.csv")).unwrap();
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let row: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| row[head.iter().position(|h| h.starts_with(name)).unwrap()];
+    assert_eq!(
+        [
+            col("window_from"),
+            col("window_to"),
+            col("t_stationary"),
+            col("averaged_kept"),
+            col("Q ["),
+            col("hop_height")
+        ],
+        ["110.3", "125.7", "110.5", "15", "18", "3"],
+        "{csv}"
+    );
     assert!(!dir.join("records.json").exists());
     for (w, says) in [
         ("125:110", "must be below"),
