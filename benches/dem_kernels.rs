@@ -32,11 +32,12 @@ mod wind;
 ///
 /// Not a saltation bed: the compressed lattice springs apart, and after the 50 steps the
 /// benches run first, 8 792 of its 9 992 grains at n = 10⁴ (logged once in stop 28; 88 % of
-/// all, nearly all of the mobile ones) are faster than `neighbor::ALLOWANCE_FAST`. The `neighbour_*` and `contact_forces` numbers
-/// therefore describe a dense collisional regime, in which the wider lists for fast grains
-/// are off (more than `neighbor::FAST_SHARE_MAX` of the mobile grains are fast); a saltation
-/// run's builds are 0.5–1.2 % fast (the paper-scale scene) and keep them. Kept as it is
-/// because earlier stops' numbers refer to this bed.
+/// all, nearly all of the mobile ones) are faster than `neighbor::ALLOWANCE_FAST`. The
+/// `neighbour_*` and `contact_forces` numbers therefore describe a dense collisional
+/// regime, in which the wider lists for fast grains are off (more than
+/// `neighbor::FAST_SHARE_MAX` of the mobile grains are fast); a saltation run's builds are
+/// 0.5–1.2 % fast (the paper-scale scene) and keep them. Kept as it is because earlier
+/// stops' numbers refer to this bed.
 fn bed(n: usize) -> Dem<Linear> {
     let layers = 10usize;
     let length = (n / (layers + 1)) as f64;

@@ -104,7 +104,8 @@ fn the_committed_tables_hold_the_generating_thresholds() {
 /// its start of averaging); run `b`, whose series ends at t = 112, is left out with a
 /// message naming it; the records go to the window's own
 /// directory and DIR/records.json is not written. A window whose edges fall between samples
-/// (110.3:125.7) tells its edges from its first and last samples in runs.csv. Bad windows and a records file are refused.
+/// (110.3:125.7) tells its edges from its first and last samples in runs.csv. Bad windows
+/// and a records file are refused.
 #[test]
 fn analyze_re_averages_runs_over_a_common_window() {
     let dir = std::env::temp_dir().join(format!("saltus-analyze-window-{}", std::process::id()));
