@@ -3,7 +3,7 @@
 # core (taskset), cores swapped every round, so that a noisy neighbour slows both alike.
 # One-thread work only (each side gets one core). Run one after the other, one binary's
 # rounds swing by 15-25 % here; side by side, B/A stays within a few hundredths for the
-# force pass and bench coupled (wider for 100 full steps: README, "Performance").
+# force pass and bench coupled (wider for 100 full steps: docs/performance.md).
 #
 #   benches/ab.sh criterion BENCH_A BENCH_B FILTER ROUNDS
 #       two criterion bench executables (e.g. copies of target/release/deps/dem_kernels-*

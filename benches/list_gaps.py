@@ -9,7 +9,7 @@ saltus's list leaves them out; every grain counts in the "per grain".
 
     python3 benches/list_gaps.py ../shared/bench/lammps/bed_launched.data
 
-Standard library only. The README's "What the missed targets would take" quotes its output.
+Standard library only. docs/performance.md, "What the missed targets would take", quotes its output.
 """
 
 import argparse

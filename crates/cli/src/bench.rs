@@ -515,7 +515,7 @@ fn coupled(a: &CoupledBenchArgs) -> Result<()> {
     crate::outln!("{}", spread_line("coupled/dem_only", &ratios));
     crate::outln!("{}", spread_line("DEM-only time", &t.dem_only));
     // the flow's cost in absolute terms, and what these costs mean for a production run
-    // (README, "What the missed targets would take")
+    // (docs/performance.md, "What the missed targets would take")
     crate::outln!(
         "flow_cost ns_per_grain_step={:.2} (coupled minus DEM only; a ratio of 1.25 allows {:.2})",
         nc - nd,

@@ -379,7 +379,7 @@ fn grain_exchange<D: DragLaw>(
 /// its cap volumes (one division each, ~20 faces per grain at dz = 0.05 d) in a loop of
 /// their own, four lanes to a vector division, and the sums over zipped slices. Against the
 /// one loop of scalar code before, 0.83× the time (`cargo bench --bench exchange_kernels`,
-/// side by side: README, "Performance"). The same operations in the same order in every
+/// side by side: docs/performance.md). The same operations in the same order in every
 /// build and no fused multiply-adds: the same bits
 /// (`projection_is_bitwise_the_one_loop_reference_on_every_instruction_set`).
 struct ProjectChunk<'a, D: DragLaw> {

@@ -467,7 +467,7 @@ pub fn wide_lists(fast: &[bool], mobile: usize) -> bool {
 /// 0.35 % of the list); the default scene (Θ = 0.05) median 5 %, 90th percentile 8 %,
 /// largest 21 %; a settling bed up to 85 % (extra pairs up to 88 % of the list); the
 /// criterion benches' bed 88 %, where the wider pairs made the contact-force pass 2.6–3.1×
-/// and a build 2.7–4.8× as costly (README, "Performance").
+/// and a build 2.7–4.8× as costly (docs/performance.md).
 pub const FAST_SHARE_MAX: f64 = 0.1;
 
 /// How far beyond the skin (d) a grain faster than [`ALLOWANCE_FAST`] at a build is listed

@@ -125,7 +125,7 @@ pub(crate) fn grain_chunk<
 /// where the CPU has them, else the baseline build), so that no `target-cpu` is needed.
 /// Same operations in the same order in every build, and Rust never fuses a multiply and an
 /// add by itself: the same bits (`tests/baseline_kernels.rs`). In the AVX2 build LLVM turns
-/// more of the pass into vector and VEX three-operand code (README, "Performance", for the
+/// more of the pass into vector and VEX three-operand code (docs/performance.md, for the
 /// instruction counts).
 struct ChunkOp<
     'a,
